@@ -103,6 +103,11 @@ def transmission_angle(knee_flexion, spec: RobotSpec):
     return np.abs(np.asarray(knee_flexion) - spec.lever_angle) % np.pi
 
 
+# Where the wire ends on the shank, below the knee axis: clear of the knee boss, the same for all
+# designs so the spring set-up is one part list.
+WIRE_ANCHOR_DEPTH = 0.025
+
+
 def frame_points(lengths: LegLengths, spec: RobotSpec) -> dict[str, dict[str, np.ndarray]]:
     """Named joint frames of every link in its own part frame (metres, (..., 3) as x, y, z).
 
@@ -116,11 +121,14 @@ def frame_points(lengths: LegLengths, spec: RobotSpec) -> dict[str, dict[str, np
     lever = np.array([-np.sin(spec.lever_angle), 0.0, -np.cos(spec.lever_angle)]) * c
     p = lambda z, x=zero: np.stack([x + zero, zero, z + zero], axis=-1)  # noqa: E731
     return {
-        "thigh": {"hip": p(zero), "knee": p(-L1), "bar_pivot": p(-L1 + s), "spring_anchor": p(-0.35 * L1)},
+        "thigh": {"hip": p(zero), "knee": p(-L1), "bar_pivot": p(-L1 + s), "spring_anchor": p(-L1 + s)},
         "shank": {"knee": p(zero), "ankle": p(-L2), "lever_pin": zero[..., None] + lever,
-                  "wheel_centre": p(zero)},
+                  "wheel_centre": p(zero), "wire_anchor": p(zero - WIRE_ANCHOR_DEPTH)},
         "foot": {"ankle": p(zero), "heel_pivot": p(s), "foot_contact": p(-L3)},
         "parallel_bar": {"thigh_pivot": p(zero), "heel_pivot": p(-L2)},
         "knee_rod": {"crank_pin": p(zero), "lever_pin": p(-L1)},
         "knee_crank": {"hip": p(zero), "crank_pin": zero[..., None] + lever},
+        "spring_wheel": {"wheel_centre": p(zero)},
+        "wire_clamp": {"wire_anchor": p(zero)},
+        "foot_pad": {"foot_contact": p(zero)},
     }

@@ -1,0 +1,258 @@
+"""Parametric solids of every printed leg part, built with cadquery (OCC B-rep).
+
+Why cadquery: the user needs STEP files (B-rep, exact arcs) besides STL/3MF, and OCC gives exact
+volume and inertia integrals. Every part is a 2D profile in its part's (x, z) plane, extruded along
+the hinge axis y (or revolved about it), so its print-aware core (the infill region inside the
+perimeters and top/bottom layers) is the same profile offset inward: that is how a slicer fills it.
+
+Units: millimetres (CAD convention). The conversion to SI happens in `geometry.parts`.
+Every builder is a pure function of a length (or diameter) and the spec's dimensions: no globals.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import cadquery as cq
+
+from geometry.errors import SolidError
+from geometry.spec import PrintSettings, RobotSpec
+
+# Sketch in the part's x-z plane; sketch y maps to +z, extrusion is along -y (symmetric: both sides).
+_PLANE = cq.Plane(origin=(0, 0, 0), xDir=(1, 0, 0), normal=(0, -1, 0))
+
+
+@dataclasses.dataclass(frozen=True)
+class Circle:
+    x: float
+    z: float
+    r: float
+
+
+@dataclasses.dataclass(frozen=True)
+class Profile:
+    """A planar part: material discs and bars, minus holes; extruded `thickness` along y."""
+
+    discs: tuple[Circle, ...]
+    bars: tuple[tuple[Circle, Circle, float], ...]  # (from, to, width)
+    holes: tuple[Circle, ...]
+    thickness: float
+
+
+@dataclasses.dataclass(frozen=True)
+class PartSolid:
+    """The solid of a part and its infill core (None: too thin to have one, printed solid)."""
+
+    solid: cq.Solid
+    core: cq.Solid | None
+
+
+def _bar_rect(sk: cq.Sketch, a: Circle, b: Circle, width: float) -> cq.Sketch:
+    length = math.hypot(b.x - a.x, b.z - a.z)
+    angle = math.degrees(math.atan2(b.z - a.z, b.x - a.x))
+    return sk.push([((a.x + b.x) / 2, (a.z + b.z) / 2)]).rect(length, width, angle=angle).reset()
+
+
+def _outline(profile: Profile) -> cq.Sketch:
+    sk = cq.Sketch()
+    for c in profile.discs:
+        sk = sk.push([(c.x, c.z)]).circle(c.r).reset()
+    for a, b, width in profile.bars:
+        sk = _bar_rect(sk, a, b, width)
+    for h in profile.holes:
+        sk = sk.push([(h.x, h.z)]).circle(h.r, mode="s").reset()
+    return sk.clean()
+
+
+def _single_face(sk: cq.Sketch, what: str) -> cq.Face:
+    faces = sk._faces.Faces()
+    if len(faces) != 1:
+        raise SolidError(f"{what}: the profile falls apart into {len(faces)} pieces")
+    return faces[0]
+
+
+def _inset(face: cq.Face, wall: float) -> cq.Face | None:
+    """The outer outline offset inward by the walls (None: the outline collapses)."""
+    try:
+        outer = face.outerWire().offset2D(-wall)
+    except Exception:  # OCC refuses an offset that collapses the outline  # noqa: BLE001
+        return None
+    return cq.Face.makeFromWires(outer[0]) if len(outer) == 1 else None
+
+
+def _extrude(face: cq.Face, thickness: float) -> cq.Solid:
+    """Place a sketch face (local x, y) in the part's x-z plane and extrude it symmetrically in y."""
+    placed = face.moved(_PLANE.location).translate(cq.Vector(0, thickness / 2, 0))
+    return cq.Solid.extrudeLinear(placed, cq.Vector(0, -thickness, 0))
+
+
+def extruded(profile: Profile, settings: PrintSettings, what: str) -> PartSolid:
+    face = _single_face(_outline(profile), what)
+    solid = _extrude(face, profile.thickness)
+    if not solid.isValid():
+        raise SolidError(f"{what}: extruded solid is not valid")
+    core_thickness = profile.thickness - 2 * settings.top_bottom_mm
+    outer = _inset(face, settings.wall_mm) if core_thickness > 0 else None
+    if outer is None:
+        return PartSolid(solid, None)
+    core = _extrude(outer, core_thickness)
+    # Perimeters also run around every hole: cut each hole grown by the walls. (Circles are grown
+    # directly: OCC's offset2D misplaces a lone circular wire.)
+    for h in profile.holes:
+        ring = cq.Sketch().push([(h.x, h.z)]).circle(h.r + settings.wall_mm)
+        core = core.cut(_extrude(_single_face(ring, what), core_thickness + 1.0))
+    return PartSolid(solid, core)
+
+
+def _revolved(points: list[tuple[float, float]], settings: PrintSettings, what: str) -> PartSolid:
+    """Revolve a closed (radius, y) outline about the part's y axis (the hinge axis)."""
+    wire = cq.Wire.makePolygon([cq.Vector(x, y, 0) for x, y in points], close=True)
+    face = cq.Face.makeFromWires(wire)
+    solid = cq.Solid.revolve(face, 360.0, cq.Vector(0, 0, 0), cq.Vector(0, 1, 0))
+    inset = _inset(face, settings.wall_mm)
+    core = (cq.Solid.revolve(inset, 360.0, cq.Vector(0, 0, 0), cq.Vector(0, 1, 0))
+            if inset is not None else None)
+    if not solid.isValid():
+        raise SolidError(f"{what}: revolved solid is not valid")
+    return PartSolid(solid, core)
+
+
+# ----- part profiles ------------------------------------------------------------------------------
+
+def _hub(spec: RobotSpec, radius: float) -> tuple[tuple[Circle, ...], tuple[Circle, ...]]:
+    h = spec.holes_mm
+    discs = (Circle(0, 0, radius),)
+    holes = [Circle(0, 0, h["hub_bore_diameter"] / 2)]
+    n = int(h["hub_bolt_count"])
+    for i in range(n):
+        a = 2 * math.pi * i / n
+        holes.append(Circle(h["hub_bolt_circle"] / 2 * math.cos(a), h["hub_bolt_circle"] / 2 * math.sin(a),
+                            h["hub_bolt_diameter"] / 2))
+    return discs, tuple(holes)
+
+
+def _lever_xz(spec: RobotSpec) -> tuple[float, float]:
+    c = spec.crank_radius * 1000.0
+    return -c * math.sin(spec.lever_angle), -c * math.cos(spec.lever_angle)
+
+
+def thigh_profile(length: float, spec: RobotSpec) -> Profile:
+    d, h = spec.parts_mm["thigh"], spec.holes_mm
+    s = spec.bar_offset * 1000.0
+    hub_discs, hub_holes = _hub(spec, d["hub_radius"])
+    hip, knee, bar = Circle(0, 0, d["hub_radius"]), Circle(0, -length, d["knee_boss_radius"]), \
+        Circle(0, -length + s, spec.bar_pivot_boss_radius * 1000.0)
+    return Profile(
+        discs=hub_discs + (knee, bar),
+        bars=((hip, knee, d["width"]),),
+        holes=hub_holes + (
+            Circle(0, -length, h["pivot_bearing_diameter"] / 2),
+            Circle(0, -length + s, h["pivot_shaft_diameter"] / 2),  # also hooks the spring
+        ),
+        thickness=d["thickness"],
+    )
+
+
+def shank_profile(length: float, spec: RobotSpec) -> Profile:
+    d, h = spec.parts_mm["shank"], spec.holes_mm
+    lx, lz = _lever_xz(spec)
+    knee, ankle = Circle(0, 0, d["knee_boss_radius"]), Circle(0, -length, d["ankle_boss_radius"])
+    lever = Circle(lx, lz, spec.bar_pivot_boss_radius * 1000.0)
+    return Profile(
+        discs=(knee, ankle, lever),
+        bars=((knee, ankle, d["width"]), (knee, lever, 2 * lever.r)),
+        holes=(
+            Circle(0, 0, h["pivot_shaft_diameter"] / 2),
+            Circle(0, -length, h["pivot_bearing_diameter"] / 2),
+            Circle(lx, lz, h["pivot_shaft_diameter"] / 2),
+        ),
+        thickness=d["thickness"],
+    )
+
+
+def foot_profile(length: float, spec: RobotSpec) -> Profile:
+    d, h = spec.parts_mm["foot"], spec.holes_mm
+    s = spec.bar_offset * 1000.0
+    pad_bore = spec.parts_mm["foot_pad"]["bore"]
+    heel, ankle, toe = Circle(0, s, d["boss_radius"]), Circle(0, 0, d["boss_radius"]), \
+        Circle(0, -length, pad_bore / 2)
+    return Profile(
+        discs=(heel, ankle, toe),
+        bars=((heel, toe, d["width"]),),
+        holes=(Circle(0, s, h["pivot_shaft_diameter"] / 2), Circle(0, 0, h["pivot_shaft_diameter"] / 2)),
+        thickness=d["thickness"],
+    )
+
+
+def link_profile(kind: str, length: float, spec: RobotSpec) -> Profile:
+    """Parallel bar and knee rod: a bar with a bearing seat at each end."""
+    d, h = spec.parts_mm[kind], spec.holes_mm
+    a, b = Circle(0, 0, d["boss_radius"]), Circle(0, -length, d["boss_radius"])
+    seat = h["pivot_bearing_diameter"] / 2
+    return Profile(discs=(a, b), bars=((a, b, d["width"]),),
+                   holes=(Circle(0, 0, seat), Circle(0, -length, seat)), thickness=d["thickness"])
+
+
+def crank_profile(spec: RobotSpec) -> Profile:
+    d, h = spec.parts_mm["knee_crank"], spec.holes_mm
+    lx, lz = _lever_xz(spec)
+    hub_discs, hub_holes = _hub(spec, d["hub_radius"])
+    pin = Circle(lx, lz, d["boss_radius"])
+    return Profile(discs=hub_discs + (pin,), bars=((Circle(0, 0, 0), pin, 2 * d["boss_radius"]),),
+                   holes=hub_holes + (Circle(lx, lz, h["pivot_shaft_diameter"] / 2),),
+                   thickness=d["thickness"])
+
+
+def clamp_profile(offset: float, spec: RobotSpec) -> Profile:
+    """Wire clamp: the wire hole and the clamp screw are `6 + o` mm apart, so printing it sets o."""
+    length, height, thickness = spec.parts_mm["wire_clamp"]["size"]
+    wire = spec.parts_mm["wire_clamp"]["wire_hole"]
+    pitch = 6.0 + offset
+    a, b = Circle(0, 0, height / 2), Circle(pitch, 0, height / 2)
+    return Profile(discs=(a, b), bars=((a, b, height),),
+                   holes=(Circle(0, 0, wire / 2), Circle(pitch, 0, 1.1)), thickness=thickness)
+
+
+def wheel_outline(diameter: float, spec: RobotSpec) -> list[tuple[float, float]]:
+    d = spec.parts_mm["spring_wheel"]
+    r_in, r_groove, r_out = d["bore"] / 2, diameter / 2, diameter / 2 + d["flange"]
+    t, g = d["thickness"] / 2, 1.0  # groove half width 1 mm for a 0.8 mm steel wire
+    return [(r_in, -t), (r_out, -t), (r_out, -g), (r_groove, -g), (r_groove, g), (r_out, g),
+            (r_out, t), (r_in, t)]
+
+
+def pad_outline(spec: RobotSpec) -> list[tuple[float, float]]:
+    """Foot pad: a TPU tyre of the contact radius around the toe boss, rounded outer edge."""
+    d = spec.parts_mm["foot_pad"]
+    r, bore, t = d["radius"], d["bore"] / 2, spec.parts_mm["foot"]["thickness"] / 2 + 3.0
+    e = 3.0  # edge chamfer
+    return [(bore, -t), (r - e, -t), (r, -t + e), (r, t - e), (r - e, t), (bore, t)]
+
+
+def build_part_solid(kind: str, value: float, spec: RobotSpec, settings: PrintSettings) -> PartSolid:
+    """The solid of part `kind` for its design parameter `value` (a length in mm, or ø / o in mm)."""
+    part = _build(kind, value, spec, settings)
+    if spec.parts_mm[kind].get("solid", False):
+        return PartSolid(part.solid, None)
+    return part
+
+
+def _build(kind: str, value: float, spec: RobotSpec, settings: PrintSettings) -> PartSolid:
+    if kind == "thigh":
+        return extruded(thigh_profile(value, spec), settings, kind)
+    if kind == "shank":
+        return extruded(shank_profile(value, spec), settings, kind)
+    if kind == "foot":
+        return extruded(foot_profile(value, spec), settings, kind)
+    if kind in ("parallel_bar", "knee_rod"):
+        return extruded(link_profile(kind, value, spec), settings, kind)
+    if kind == "knee_crank":
+        return extruded(crank_profile(spec), settings, kind)
+    if kind == "wire_clamp":
+        return extruded(clamp_profile(value, spec), settings, kind)
+    if kind == "spring_wheel":
+        return _revolved(wheel_outline(value, spec), settings, kind)
+    if kind == "foot_pad":
+        return _revolved(pad_outline(spec), settings, kind)
+    raise SolidError(f"unknown part kind {kind!r}")

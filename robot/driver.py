@@ -1,0 +1,224 @@
+"""CyberGear driver over a python-can bus: one `CyberGearBus` per leg (3 motors), four on the robot.
+
+Every request expects exactly one reply (the protocol has no streaming). Replies are matched on
+type, destination (the host id) and the motor id in id bits 15..8; the status bits 23..16 of a
+type-2 id are masked out when matching. Error frames, standard-id frames and frames of the wrong
+length are dropped before decoding. Reply timeouts are wall-clock time, also under a simulated
+control clock, because the bus traffic itself is real.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from typing import Iterable, Mapping, Sequence
+
+import can
+
+from robot import cybergear as cg
+from robot import cybergear_params as cgp
+from robot.errors import BusError, MotorFault, MotorTimeout
+
+log = logging.getLogger(__name__)
+
+DEFAULT_REPLY_TIMEOUT_S = 0.005
+
+
+@dataclasses.dataclass
+class ExchangeResult:
+    """What one round of operation-control commands on a bus brought back."""
+
+    feedback: dict[int, cg.Feedback]
+    missing: list[int]
+    fault_reports: list[cgp.FaultReport]
+
+
+class CyberGearBus:
+    """The motors on one CAN bus.
+
+    Args:
+      bus: an open python-can bus (socketcan on the robot, virtual in tests).
+      motor_ids: the motor ids expected on this bus, in actuator order.
+      host_id: the id this host uses in data area 2 and expects as reply destination.
+      ranges: the uint16 field ranges (position range per firmware).
+      reply_timeout_s: how long to wait for a reply.
+      name: a label for messages (e.g. "FL on can0").
+    """
+
+    def __init__(self, bus: can.BusABC, motor_ids: Sequence[int], *, host_id: int = cg.DEFAULT_HOST_ID,
+                 ranges: cg.Ranges = cg.DEFAULT_RANGES, reply_timeout_s: float = DEFAULT_REPLY_TIMEOUT_S,
+                 name: str = "bus") -> None:
+        for m in motor_ids:
+            cg.check_motor_id(m)
+        cg.check_host_id(host_id)
+        if reply_timeout_s <= 0:
+            raise ValueError(f"reply timeout must be positive, got {reply_timeout_s}")
+        self.bus = bus
+        self.motor_ids = tuple(motor_ids)
+        self.host_id = host_id
+        self.ranges = ranges
+        self.reply_timeout_s = reply_timeout_s
+        self.name = name
+        self.dropped_frames = 0
+        self.error_frames = 0
+
+    # ----- raw I/O ----------------------------------------------------------------------------
+    def send(self, frame: cg.Frame) -> None:
+        """Send one frame; python-can errors become `BusError`."""
+        msg = can.Message(arbitration_id=frame.arbitration_id, data=frame.data, is_extended_id=True)
+        try:
+            self.bus.send(msg, timeout=self.reply_timeout_s)
+        except can.CanError as exc:
+            raise BusError(f"{self.name}: send failed: {exc}") from exc
+
+    def receive(self, timeout: float) -> cg.Frame | None:
+        """The next valid CyberGear frame within `timeout` s, or None. Invalid frames are dropped."""
+        deadline = time.monotonic() + timeout
+        while True:
+            remaining = max(deadline - time.monotonic(), 0.0)
+            try:
+                msg = self.bus.recv(remaining)
+            except can.CanError as exc:
+                raise BusError(f"{self.name}: receive failed: {exc}") from exc
+            if msg is None:
+                return None
+            if msg.is_error_frame:
+                self.error_frames += 1
+                log.warning("%s: CAN error frame %s", self.name, msg)
+            elif not msg.is_extended_id or msg.is_remote_frame or msg.is_fd or msg.dlc != 8:
+                self.dropped_frames += 1
+            else:
+                return cg.Frame(msg.arbitration_id, bytes(msg.data))
+
+    def drain(self) -> int:
+        """Drop whatever is waiting (late replies of an earlier request); returns how many."""
+        count = 0
+        while self.receive(0.0) is not None:
+            count += 1
+        return count
+
+    # ----- matching ---------------------------------------------------------------------------
+    def _is_reply(self, frame: cg.Frame, motor_id: int, comm_type: int) -> bool:
+        t, data2, dest = cg.split_id(frame.arbitration_id)
+        if t != comm_type:
+            return False
+        if comm_type == cg.CommType.GET_ID:
+            return dest == cg.UID_REPLY_DEST and (data2 & 0xFF) == motor_id
+        return dest == self.host_id and (data2 & 0xFF) == motor_id  # bits 23..16 masked
+
+    def _fault_report(self, frame: cg.Frame) -> cgp.FaultReport | None:
+        if cg.split_id(frame.arbitration_id)[0] != cg.CommType.FAULT_REPORT:
+            return None
+        return cgp.decode_fault_report(frame)
+
+    def request(self, frame: cg.Frame, motor_id: int, reply_type: int) -> cg.Frame:
+        """Send `frame` and wait for the matching reply.
+
+        Raises:
+          MotorTimeout: no reply within the reply timeout.
+          MotorFault: the motor sent a type-21 fault report instead.
+          BusError: python-can failed.
+        """
+        self.drain()
+        self.send(frame)
+        deadline = time.monotonic() + self.reply_timeout_s
+        while True:
+            reply = self.receive(max(deadline - time.monotonic(), 0.0))
+            if reply is None:
+                raise MotorTimeout(
+                    f"{self.name}: motor {motor_id} did not answer within {self.reply_timeout_s * 1e3:.1f} ms",
+                    motor_id=motor_id,
+                )
+            if self._is_reply(reply, motor_id, reply_type):
+                return reply
+            report = self._fault_report(reply)
+            if report is not None and motor_id in report.motor_candidates:
+                raise MotorFault(f"{self.name}: motor {motor_id} reports {', '.join(report.names())}",
+                                 motor_id=motor_id, bits=report.fault_word)
+
+    def _feedback(self, frame: cg.Frame, motor_id: int) -> cg.Feedback:
+        fb = cg.decode_feedback(self.request(frame, motor_id, cg.CommType.FEEDBACK), self.ranges)
+        if fb.faults.any:
+            raise MotorFault(f"{self.name}: motor {motor_id} status faults {', '.join(fb.faults.names())}",
+                             motor_id=motor_id, bits=fb.faults.bits)
+        return fb
+
+    # ----- single-motor requests ------------------------------------------------------------
+    def enable(self, motor_id: int) -> cg.Feedback:
+        """Type 3: enter run mode (operation control after power-up)."""
+        return self._feedback(cg.encode_enable(motor_id, self.host_id), motor_id)
+
+    def stop(self, motor_id: int, clear_faults: bool = False) -> cg.Feedback:
+        """Type 4: stop (reset mode); `clear_faults` also clears the fault state."""
+        reply = self.request(cg.encode_stop(motor_id, self.host_id, clear_faults), motor_id, cg.CommType.FEEDBACK)
+        return cg.decode_feedback(reply, self.ranges)
+
+    def set_zero(self, motor_id: int) -> cg.Feedback:
+        """Type 6: the present position becomes zero (RAM only)."""
+        return self._feedback(cg.encode_set_zero(motor_id, self.host_id), motor_id)
+
+    def command(self, motor_id: int, cmd: cg.OperationCommand) -> cg.Feedback:
+        """Type 1 operation control; returns the type-2 reply, MotorFault if it has fault bits."""
+        return self._feedback(cg.encode_operation(motor_id, cmd, self.ranges), motor_id)
+
+    def read_param(self, motor_id: int, name: str | int) -> float | int:
+        """Type 17 read of a table 0x70xx parameter."""
+        p = cgp.param(name)
+        reply = self.request(cgp.encode_read_param(motor_id, p, self.host_id), motor_id, cg.CommType.READ_PARAM)
+        _motor, index, value = cgp.decode_param_reply(reply)
+        if index != p.index:
+            raise MotorFault(f"{self.name}: motor {motor_id} answered parameter {index:#06x} for {p.index:#06x}",
+                             motor_id=motor_id)
+        return value
+
+    def write_param(self, motor_id: int, name: str | int, value: float | int) -> cg.Feedback:
+        """Type 18 write (RAM); the motor answers with type-2 feedback."""
+        frame = cgp.encode_write_param(motor_id, cgp.param(name), value, self.host_id)
+        return cg.decode_feedback(self.request(frame, motor_id, cg.CommType.FEEDBACK), self.ranges)
+
+    def device_uid(self, motor_id: int) -> bytes:
+        """Type 0: the 64-bit MCU UID (also a harmless "are you there" probe)."""
+        reply = self.request(cg.encode_get_id(motor_id, self.host_id), motor_id, cg.CommType.GET_ID)
+        return cg.decode_uid_reply(reply)[1]
+
+    def probe(self, motor_ids: Iterable[int] | None = None) -> dict[int, bool]:
+        """Which of the expected motors answer a type-0 request (no motor is enabled)."""
+        out: dict[int, bool] = {}
+        for m in self.motor_ids if motor_ids is None else motor_ids:
+            try:
+                self.device_uid(m)
+                out[m] = True
+            except MotorTimeout:
+                out[m] = False
+        return out
+
+    # ----- one control round on the whole bus -------------------------------------------------
+    def send_commands(self, commands: Mapping[int, cg.OperationCommand]) -> None:
+        """Send one type-1 frame per motor without waiting (replies via `collect_feedback`)."""
+        self.drain()
+        for motor_id, cmd in commands.items():
+            self.send(cg.encode_operation(motor_id, cmd, self.ranges))
+
+    def collect_feedback(self, motor_ids: Iterable[int], deadline: float) -> ExchangeResult:
+        """Type-2 replies of `motor_ids` until all came or `deadline` (time.monotonic) passed."""
+        waiting = set(motor_ids)
+        result = ExchangeResult({}, [], [])
+        while waiting:
+            frame = self.receive(max(deadline - time.monotonic(), 0.0))
+            if frame is None:
+                break
+            t, data2, dest = cg.split_id(frame.arbitration_id)
+            if t == cg.CommType.FEEDBACK and dest == self.host_id and (data2 & 0xFF) in waiting:
+                fb = cg.decode_feedback(frame, self.ranges)
+                result.feedback[fb.motor_id] = fb
+                waiting.discard(fb.motor_id)
+            elif t == cg.CommType.FAULT_REPORT:
+                result.fault_reports.append(cgp.decode_fault_report(frame))
+        result.missing = sorted(waiting)
+        return result
+
+    def exchange(self, commands: Mapping[int, cg.OperationCommand]) -> ExchangeResult:
+        """`send_commands` then `collect_feedback` with the reply timeout."""
+        self.send_commands(commands)
+        return self.collect_feedback(commands.keys(), time.monotonic() + self.reply_timeout_s)
