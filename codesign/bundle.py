@@ -1,0 +1,267 @@
+"""Write a deployable policy bundle: ONNX policy with its normaliser, deploy.toml, model/, manifest.
+
+The policy graph (onnx.helper, opset 17, IR 8 so TensorRT 8.6 on a Jetson takes it)::
+
+    obs [N, 540] ─ Sub(mean) ─ Div(std) ─ Clip(-5, 5) ─ (Gemm ─ x·Sigmoid(x))* ─ Gemm ─ [:, :12] ─ Tanh ─ action [N, 12]
+
+`policy_arrays` is the trainer's export: ``{"obs_mean": (540,), "obs_std": (540,), "layers": [{"w": (in, out),
+"b": (out,)}, ...], "activation": "silu"}``; the last layer is 24 wide (12 action means, 12 scales) and only
+the means are kept. `numpy_policy` computes the same function in numpy. The bundle is written to a
+temporary sibling directory, verified with `robot.bundle.load_bundle`, then renamed into place, so a
+failure leaves nothing behind.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import logging
+import os
+import platform
+import shutil
+import tempfile
+from importlib import metadata
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from robot import bundle as rb
+from robot.deploy_config import BUNDLE_FORMAT, DeployConfig
+from robot.errors import BundleError
+from robot.observation import DEFAULT_LAYOUT, NUM_JOINTS
+
+log = logging.getLogger(__name__)
+
+OBS_CLIP = 5.0
+OPSET = 17
+IR_VERSION = 8
+ACTIVATIONS = ("silu", "swish")
+
+
+def check_policy_arrays(policy_arrays: Mapping[str, Any], input_size: int = DEFAULT_LAYOUT.size) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Validate the trainer's arrays; returns the layers as float32 (w, b). BundleError on any mismatch."""
+    keys = {"obs_mean", "obs_std", "layers", "activation"}
+    missing, unknown = sorted(keys - set(policy_arrays)), sorted(set(policy_arrays) - keys)
+    if missing or unknown:
+        raise BundleError(f"policy arrays: missing {missing}, unknown {unknown}; keys: {sorted(keys)}")
+    if str(policy_arrays["activation"]).lower() not in ACTIVATIONS:
+        raise BundleError(f"policy arrays: activation {policy_arrays['activation']!r} not supported; use 'silu'")
+    for name in ("obs_mean", "obs_std"):
+        a = np.asarray(policy_arrays[name])
+        if a.shape != (input_size,) or not np.all(np.isfinite(a)):
+            raise BundleError(f"policy arrays: {name} must be {input_size} finite numbers, got shape {a.shape}")
+    if np.any(np.asarray(policy_arrays["obs_std"]) <= 0):
+        raise BundleError("policy arrays: obs_std must be positive")
+    layers = policy_arrays["layers"]
+    if not isinstance(layers, (list, tuple)) or not layers:
+        raise BundleError("policy arrays: layers must be a non-empty list of {'w', 'b'}")
+    out, width = [], input_size
+    for i, layer in enumerate(layers):
+        if not isinstance(layer, Mapping) or set(layer) != {"w", "b"}:
+            raise BundleError(f"policy arrays: layers[{i}] must have exactly keys 'w' and 'b'")
+        w, b = np.asarray(layer["w"], np.float32), np.asarray(layer["b"], np.float32)
+        if w.ndim != 2 or w.shape[0] != width or b.shape != (w.shape[1],):
+            raise BundleError(f"policy arrays: layers[{i}] w {w.shape} / b {b.shape} do not follow width {width}")
+        if not (np.all(np.isfinite(w)) and np.all(np.isfinite(b))):
+            raise BundleError(f"policy arrays: layers[{i}] holds non-finite values")
+        out.append((w, b))
+        width = w.shape[1]
+    if width != 2 * NUM_JOINTS:
+        raise BundleError(f"policy arrays: last layer must be {2 * NUM_JOINTS} wide (means, scales), got {width}")
+    return out
+
+
+def _silu(x: np.ndarray) -> np.ndarray:
+    return x / (1.0 + np.exp(-x))
+
+
+def numpy_policy(policy_arrays: Mapping[str, Any], obs: np.ndarray) -> np.ndarray:
+    """The bundle's policy in numpy (float64): obs (..., 540) -> action (..., 12)."""
+    layers = check_policy_arrays(policy_arrays)
+    mean = np.asarray(policy_arrays["obs_mean"], np.float64)
+    std = np.asarray(policy_arrays["obs_std"], np.float64)
+    x = np.clip((np.asarray(obs, np.float64) - mean) / std, -OBS_CLIP, OBS_CLIP)
+    for i, (w, b) in enumerate(layers):
+        x = x @ w.astype(np.float64) + b.astype(np.float64)
+        if i < len(layers) - 1:
+            x = _silu(x)
+    return np.tanh(x[..., :NUM_JOINTS])
+
+
+def build_onnx(policy_arrays: Mapping[str, Any]) -> bytes:
+    """The serialized ONNX model of the policy (imports onnx)."""
+    import onnx
+    from onnx import TensorProto, helper, numpy_helper
+
+    layers = check_policy_arrays(policy_arrays)
+    n = DEFAULT_LAYOUT.size
+    inits = [
+        numpy_helper.from_array(np.asarray(policy_arrays["obs_mean"], np.float32), "obs_mean"),
+        numpy_helper.from_array(np.asarray(policy_arrays["obs_std"], np.float32), "obs_std"),
+        numpy_helper.from_array(np.array(-OBS_CLIP, np.float32), "clip_lo"),
+        numpy_helper.from_array(np.array(OBS_CLIP, np.float32), "clip_hi"),
+        numpy_helper.from_array(np.array([0], np.int64), "slice_start"),
+        numpy_helper.from_array(np.array([NUM_JOINTS], np.int64), "slice_end"),
+        numpy_helper.from_array(np.array([1], np.int64), "slice_axis"),
+    ]
+    nodes = [
+        helper.make_node("Sub", ["obs", "obs_mean"], ["centred"]),
+        helper.make_node("Div", ["centred", "obs_std"], ["scaled"]),
+        helper.make_node("Clip", ["scaled", "clip_lo", "clip_hi"], ["h0"]),
+    ]
+    x = "h0"
+    for i, (w, b) in enumerate(layers):
+        inits += [numpy_helper.from_array(w, f"w{i}"), numpy_helper.from_array(b, f"b{i}")]
+        nodes.append(helper.make_node("Gemm", [x, f"w{i}", f"b{i}"], [f"z{i}"]))
+        if i < len(layers) - 1:
+            nodes += [helper.make_node("Sigmoid", [f"z{i}"], [f"s{i}"]),
+                      helper.make_node("Mul", [f"z{i}", f"s{i}"], [f"h{i + 1}"])]
+            x = f"h{i + 1}"
+    last = f"z{len(layers) - 1}"
+    nodes += [helper.make_node("Slice", [last, "slice_start", "slice_end", "slice_axis"], ["mean"]),
+              helper.make_node("Tanh", ["mean"], [rb.OUTPUT_NAME])]
+    graph = helper.make_graph(
+        nodes, "dogger_policy",
+        [helper.make_tensor_value_info(rb.INPUT_NAME, TensorProto.FLOAT, ["N", n])],
+        [helper.make_tensor_value_info(rb.OUTPUT_NAME, TensorProto.FLOAT, ["N", NUM_JOINTS])],
+        initializer=inits,
+    )
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", OPSET)],
+                              producer_name="dogger-codesign")
+    model.ir_version = IR_VERSION
+    onnx.checker.check_model(model)
+    return model.SerializeToString()
+
+
+def deploy_config(design_vector: Any, deploy_params: Mapping[str, Any]) -> DeployConfig:
+    """deploy.toml contents: `deploy_params` (tables of deploy.toml, without design/observation/format)
+    plus the design and this runtime's observation layout; validated."""
+    reserved = {"design", "observation", "format"} & set(deploy_params)
+    if reserved:
+        raise BundleError(f"deploy_params must not set {sorted(reserved)}; they come from the design and layout")
+    vector = [float(v) for v in np.asarray(design_vector, dtype=np.float64).reshape(-1)]
+    data = {"format": BUNDLE_FORMAT, "design": {"vector": vector}, "observation": DEFAULT_LAYOUT.to_dict()}
+    data.update({k: dict(v) for k, v in deploy_params.items()})
+    return DeployConfig.from_dict(data)
+
+
+def _versions() -> dict[str, str]:
+    out = {"python": platform.python_version(), "numpy": np.__version__}
+    for dist in ("dogger-codesign", "onnx", "onnxruntime"):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[dist] = "unknown"
+    return out
+
+
+def write_manifest(root: Path, config: DeployConfig) -> dict[str, Any]:
+    manifest = {
+        "format": BUNDLE_FORMAT,
+        "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "design": list(config.design.vector),
+        "observation": config.observation.to_dict(),
+        "versions": _versions(),
+        "files": rb.checksums(root),
+    }
+    (root / rb.MANIFEST_FILE).write_text(json.dumps(manifest, indent=2) + "\n")
+    return manifest
+
+
+def _model_file(mjcf_dir: Path, deploy_params: Mapping[str, Any]) -> str:
+    given = deploy_params.get("model", {}).get("file")
+    if given is not None:
+        return str(given)
+    if (mjcf_dir / "scene.xml").is_file():
+        return f"{rb.MODEL_DIR}/scene.xml"
+    xmls = sorted(mjcf_dir.glob("*.xml"))
+    if len(xmls) != 1:
+        raise BundleError(f"{mjcf_dir}: no scene.xml and {len(xmls)} .xml files; set deploy_params['model']['file']")
+    return f"{rb.MODEL_DIR}/{xmls[0].name}"
+
+
+def write_bundle(policy_arrays: Mapping[str, Any], design_vector: Any, deploy_params: Mapping[str, Any],
+                 mjcf_dir: str | Path, out_dir: str | Path, *, overwrite: bool = False) -> Path:
+    """Write a bundle directory atomically and return its path.
+
+    Args:
+      policy_arrays: the trainer's arrays (see module docstring).
+      design_vector: [λ1, λ2, λ3, ø mm, o mm].
+      deploy_params: deploy.toml tables (action, control, can, ...) as dicts; see `deploy_params_from_spec`.
+      mjcf_dir: the design's MJCF directory, copied to model/.
+      out_dir: the bundle directory to create.
+      overwrite: replace an existing `out_dir`.
+
+    Raises:
+      BundleError: bad arrays or parameters, or an existing `out_dir` without `overwrite`.
+    """
+    out, mjcf = Path(out_dir), Path(mjcf_dir)
+    if out.exists() and not overwrite:
+        raise BundleError(f"{out} exists; pass overwrite=True to replace it")
+    if not mjcf.is_dir():
+        raise BundleError(f"{mjcf}: MJCF directory not found")
+    params = {k: dict(v) for k, v in deploy_params.items()}
+    params.setdefault("model", {})["file"] = _model_file(mjcf, deploy_params)
+    config = deploy_config(design_vector, params)
+    onnx_bytes = build_onnx(policy_arrays)
+    import tomli_w
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    try:
+        shutil.copytree(mjcf, tmp / rb.MODEL_DIR)
+        (tmp / rb.POLICY_FILE).write_bytes(onnx_bytes)
+        (tmp / rb.DEPLOY_FILE).write_text("# Dogger policy bundle settings (docs/robot.md)\n"
+                                          + tomli_w.dumps(config.to_dict()))
+        write_manifest(tmp, config)
+        rb.load_bundle(tmp)
+        _replace_dir(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    log.info("bundle written to %s", out)
+    return out
+
+
+def _replace_dir(src: Path, dst: Path) -> None:
+    """Rename `src` to `dst`; an existing `dst` is moved aside first and removed after."""
+    if not dst.exists():
+        os.rename(src, dst)
+        return
+    old = Path(tempfile.mkdtemp(prefix=f".{dst.name}.old-", dir=dst.parent))
+    os.rmdir(old)
+    os.rename(dst, old)
+    try:
+        os.rename(src, dst)
+    except OSError:
+        os.rename(old, dst)
+        raise
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def deploy_params_from_spec(design: Any, spec: Any = None) -> dict[str, Any]:
+    """deploy.toml tables for `design` from the robot spec: standing pose (geometry kinematics), PD
+    gains, action scales, joint ranges as q_des bounds, spring and power constants.
+
+    Args:
+      design: a geometry.Design.
+      spec: a geometry RobotSpec (default: the package's robot_spec.toml).
+    """
+    from geometry.kinematics import LegLengths, standing_pose
+    from geometry.spec import default_spec
+
+    spec = default_spec() if spec is None else spec
+    pose = standing_pose(LegLengths.of(design, spec), spec)
+    per_leg = [0.0, float(pose.hip_pitch), float(pose.knee_motor)]
+    ranges = [spec.joint_ranges[j] for j in ("hip_abduction", "hip_pitch", "knee_motor")]
+    act = spec.actuator
+    return {
+        "action": {"standing_pose": per_leg * 4, "scale": [float(s) for s in act["action_scale"]] * 4,
+                   "lower": [float(r[0]) for r in ranges] * 4, "upper": [float(r[1]) for r in ranges] * 4},
+        "control": {"kp": [float(v) for v in act["kp"]] * 4, "kd": [float(v) for v in act["kd"]] * 4,
+                    "torque_limit": float(act["peak_torque"])},
+        "spring": {"c_s": float(spec.spring_stiffness)},
+        "energy": {"resistance_ohm": float(act["winding_resistance"]), "torque_constant": float(act["torque_constant"]),
+                   "velocity_constant": float(act["velocity_constant"]), "system_power_w": float(spec.system_power)},
+    }

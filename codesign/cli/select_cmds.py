@@ -1,0 +1,113 @@
+"""`dogger select`: TPE design selection for a task under a policy (docs/selection.md).
+
+Every argument is checked before any work: budgets, the task, the policy spec and the storage.
+Optuna and the evaluators are imported inside the command.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Optional
+
+import typer
+
+from codesign.cli._common import console, err_console, fail, refusals
+
+DEFAULT_STORAGE = "sqlite:///runs/select/study.db"
+
+
+def _positive(flag: str, value: int) -> None:
+    if value < 1:
+        fail(f"{flag} = {value} is out of range; allowed: an integer >= 1")
+
+
+def dashboard_command(storage_url: str) -> str:
+    """The optuna-dashboard command that opens a study's storage."""
+    if storage_url.startswith("journal://"):
+        return f"optuna-dashboard {storage_url[len('journal://'):]}"
+    return f"optuna-dashboard {storage_url}"
+
+
+def select_command(
+    policy: Annotated[str, typer.Option(
+        "--policy", help="policy directory (MJX evaluator), or analytic:NAME[:DELAY_S], a test/demo objective "
+        "(bowl, coupled, hazard)")],
+    task: Annotated[str, typer.Option("--task", help="task1, task2 or the path of a task .toml")],
+    trials: Annotated[int, typer.Option("--trials", help="COMPLETE trials wanted in the study in all")] = 1000,
+    batch: Annotated[int, typer.Option("--batch", help="designs per round after the start-up trials")] = 20,
+    storage: Annotated[str, typer.Option(
+        "--storage", help="Optuna storage URL: sqlite:///f.db, postgresql+psycopg2://..., journal:///f.log")]
+    = DEFAULT_STORAGE,
+    seed: Annotated[int, typer.Option("--seed", help="study seed: evaluation noise/commands and TPE")] = 0,
+    study_name: Annotated[Optional[str], typer.Option(
+        "--study-name", help="default: dogger-<task>-<policy>-seed<seed>")] = None,
+    startup_trials: Annotated[int, typer.Option(
+        "--startup-trials", help="random designs before TPE models (Tab. IX: 100)")] = 100,
+    startup_batch: Annotated[Optional[int], typer.Option(
+        "--startup-batch", help="designs per start-up round (default: all start-up trials at once)")] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress bar")] = False,
+) -> None:
+    """Select the design with the lowest cost of transport for a task (Optuna TPE, Tab. IX).
+
+    Rerun with a larger --trials to continue a study; run several at once on one storage to share it.
+    """
+    _positive("--trials", trials)
+    _positive("--batch", batch)
+    _positive("--startup-trials", startup_trials)
+    if startup_batch is not None:
+        _positive("--startup-batch", startup_batch)
+    if seed < 0:
+        fail(f"--seed = {seed} is out of range; allowed: an integer >= 0")
+    with refusals():
+        from codesign.task import load_task
+
+        loaded = load_task(task)
+        from codesign.selection import BatchPlan, SamplerConfig, make_evaluator, open_storage
+        from codesign.selection import workers
+
+        evaluator = make_evaluator(policy, loaded)
+        handle = open_storage(storage, stale_callback=workers.retry_callback(1))
+        plan = BatchPlan(batch_size=batch, startup_batch=startup_batch)
+        sampler = SamplerConfig(n_startup_trials=startup_trials)
+        result = _run(evaluator, loaded, handle, trials, plan, sampler, seed, study_name, policy, quiet)
+    _report(result)
+
+
+def _run(evaluator, task, handle, budget, plan, sampler, seed, study_name, policy, quiet):
+    import optuna
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from codesign.selection import select
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    kwargs = dict(budget=budget, storage=handle, study_name=study_name, seed=seed, plan=plan,
+                  sampler=sampler, policy=policy)
+    if quiet:
+        return select(evaluator, task, **kwargs)
+    columns = (
+        TextColumn("[bold]select[/] {task.description}"), BarColumn(), MofNCompleteColumn(),
+        TextColumn("{task.fields[rate]:.1f} trials/s"), TextColumn("best CoT {task.fields[best]}"),
+        TimeElapsedColumn(),
+    )
+    with Progress(*columns, console=err_console, transient=False) as bar:
+        tid = bar.add_task(task.name, total=budget, rate=0.0, best="—")
+
+        def on_round(p) -> None:
+            best = f"{p.best_value:.2f} J/m (#{p.best_trial})" if p.best_trial is not None else "—"
+            bar.update(tid, completed=min(p.n_complete, budget), rate=p.trials_per_s, best=best)
+
+        return select(evaluator, task, progress=on_round, **kwargs)
+
+
+def _report(result) -> None:
+    d = result.best_design
+    console.print(f"study {result.study_name} in {result.storage_url}: {result.n_complete} complete trials "
+                  f"({result.session_trials} in this run, {result.n_failed_designs} failed designs)")
+    note = "  [red](every design failed: this is the penalty)[/]" if result.best_is_penalty else ""
+    console.print(f"best trial #{result.best_trial}: CoT {result.best_value:.2f} J/m{note}")
+    console.print("best design: " + ",".join(f"{v:g}" for v in d.as_vector())
+                  + f"  (ø sampled {result.best_params['wheel_diameter_mm']:.2f} mm)")
+    console.print(f"inspect: {dashboard_command(result.storage_url)}")
+
+
+def register(app: typer.Typer) -> None:
+    app.command("select")(select_command)

@@ -1,0 +1,345 @@
+"""The design-selection loop: batch ask/tell TPE over a storage, resumable, shareable by workers.
+
+    result = select(evaluator, load_task("task1"), budget=1000, storage="sqlite:///runs/t1.db")
+
+Each round: fail the stale trials of dead workers (re-enqueued once), count what the study holds,
+ask a batch (`BatchPlan`), drop trials ranked past the budget, evaluate the batch in one call
+under the study's seed, tell the values (failed designs get the task's penalty), report progress.
+A rerun with a larger budget continues the study; the budget counts COMPLETE trials.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+import time
+import warnings
+from typing import Callable
+
+import numpy as np
+import optuna
+from optuna.trial import FrozenTrial, Trial, TrialState
+
+from codesign.selection import space, workers
+from codesign.selection.errors import SelectionError, StudyMismatchError
+from codesign.selection.evaluator import BatchEvaluator, EvalResult, check_results, objective_value
+from codesign.selection.sampler import SamplerConfig, TrialSeededTPE
+from codesign.selection.storage import StorageHandle, open_storage
+from codesign.task import Task
+from geometry.design import Design
+
+log = logging.getLogger(__name__)
+
+
+def _positive_int(name: str, value: object) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise SelectionError(f"{name} = {value!r} is out of range; allowed: an integer >= 1")
+    return value
+
+
+@dataclasses.dataclass(frozen=True)
+class BatchPlan:
+    """How many designs to ask per round.
+
+    Attributes:
+      batch_size: designs per round once the start-up trials are asked (thesis: 20).
+      startup_batch: designs per round during start-up; None asks all start-up trials in one
+        round (the thesis's warm-up: 100 random designs in parallel).
+    """
+
+    batch_size: int = 20
+    startup_batch: int | None = None
+
+    def __post_init__(self) -> None:
+        _positive_int("batch_size", self.batch_size)
+        if self.startup_batch is not None:
+            _positive_int("startup_batch", self.startup_batch)
+
+    @classmethod
+    def thesis(cls) -> "BatchPlan":
+        """100 start-up designs at once, then batches of 20 (Sec. III-D2, Tab. IX)."""
+        return cls(batch_size=20)
+
+    @classmethod
+    def large(cls, batch_size: int = 100) -> "BatchPlan":
+        """For the GPU: one episode of 1000 designs costs only 1.4x one of 20 (FINDINGS.md)."""
+        return cls(batch_size=batch_size)
+
+    def next_size(self, claimed: int, budget: int, n_startup: int) -> int:
+        """Designs to ask now, given the trials `claimed` (complete + running) of the budget."""
+        left = budget - claimed
+        if left <= 0:
+            return 0
+        if claimed < n_startup:
+            startup_left = n_startup - claimed
+            size = startup_left if self.startup_batch is None else min(self.startup_batch, startup_left)
+        else:
+            size = self.batch_size
+        return min(size, left)
+
+
+@dataclasses.dataclass(frozen=True)
+class Progress:
+    """Reported after every round."""
+
+    n_complete: int
+    budget: int
+    best_value: float
+    best_trial: int | None
+    n_failed_designs: int
+    elapsed_s: float
+    session_trials: int
+
+    @property
+    def trials_per_s(self) -> float:
+        return self.session_trials / self.elapsed_s if self.elapsed_s > 0 else 0.0
+
+
+@dataclasses.dataclass(frozen=True)
+class SelectionResult:
+    """What `select` found.
+
+    Attributes:
+      study_name, storage_url: where the study lives (password hidden).
+      n_complete: COMPLETE trials in the study (the budget, unless other workers still run).
+      best_trial: number of the best trial; best_value: its CoT (J/m).
+      best_design: the evaluated (snapped) design; best_params: the raw sampled point.
+      best_is_penalty: every complete trial failed, so the "best" is only a penalty.
+      n_failed_designs: complete trials scored with the penalty.
+      session_trials: trials this call completed; elapsed_s: its wall time.
+    """
+
+    study_name: str
+    storage_url: str
+    n_complete: int
+    best_trial: int
+    best_value: float
+    best_design: Design
+    best_params: dict[str, float]
+    best_is_penalty: bool
+    n_failed_designs: int
+    session_trials: int
+    elapsed_s: float
+
+
+def _study_attrs(task: Task, seed: int, policy: str, sampler: SamplerConfig) -> dict[str, object]:
+    return {
+        "task": task.name,
+        "task_digest": task.digest(),
+        "seed": seed,
+        "policy": policy,
+        "penalty": task.penalty,
+        "sampler": sampler.as_attrs(),
+    }
+
+
+def _open_study(
+    handle: StorageHandle, name: str, seed: int, sampler: SamplerConfig, attrs: dict[str, object]
+) -> optuna.Study:
+    study = optuna.create_study(
+        storage=handle.storage,
+        study_name=name,
+        direction="minimize",
+        sampler=TrialSeededTPE(sampler, seed),
+        load_if_exists=True,
+    )
+    if study._is_multi_objective() or study.direction != optuna.study.StudyDirection.MINIMIZE:
+        raise StudyMismatchError(f"study {name!r} in {handle.url} is not a single-objective minimisation")
+    stored = study.user_attrs
+    for key in ("task", "task_digest", "seed", "policy"):
+        if key in stored and stored[key] != attrs[key]:
+            raise StudyMismatchError(
+                f"study {name!r} in {handle.url} was started with {key} = {stored[key]!r}, "
+                f"not {attrs[key]!r}; give another --study-name to start a new study"
+            )
+    if "sampler" in stored and stored["sampler"] != attrs["sampler"]:
+        log.warning("study %r was started with sampler %s; continuing with %s", name, stored["sampler"], attrs["sampler"])
+    for key, value in attrs.items():
+        if key not in stored:
+            study.set_user_attr(key, value)
+    return study
+
+
+def default_study_name(task: Task, policy: str, seed: int) -> str:
+    return f"dogger-{task.name}-{policy}-seed{seed}"
+
+
+def _ask_batch(study: optuna.Study, n: int, me: workers.WorkerIdentity) -> list[Trial]:
+    dists = space.distributions()
+    trials: list[Trial] = []
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="Heartbeat of storage is supposed")
+            for _ in range(n):
+                trial = study.ask(fixed_distributions=dists)
+                trials.append(trial)
+                trial.set_user_attr("worker", me.as_attr())
+                trial.set_user_attr("design", space.snapped_vector(trial.params).tolist())
+    except BaseException as exc:
+        _fail(study, trials, "error", f"while asking: {type(exc).__name__}: {exc}"[:500])
+        raise
+    return trials
+
+
+def _fail(study: optuna.Study, trials: list[Trial], key: str, reason: str) -> None:
+    for trial in trials:
+        try:
+            trial.set_user_attr(key, reason)
+            study.tell(trial, state=TrialState.FAIL, skip_if_finished=True)
+        except optuna.exceptions.UpdateFinishedTrialError:
+            pass
+
+
+def _drop_over_budget(study: optuna.Study, trials: list[Trial], budget: int) -> list[Trial]:
+    over = workers.over_budget(study, [t.number for t in trials], budget)
+    if over:
+        log.info("trials %s are past the budget of %d (another worker asked first): dropped", sorted(over), budget)
+        _fail(study, [t for t in trials if t.number in over], "over_budget", "true")
+    return [t for t in trials if t.number not in over]
+
+
+def _tell_batch(
+    study: optuna.Study, trials: list[Trial], results: list[EvalResult], penalty: float, budget: int
+) -> int:
+    kept = _drop_over_budget(study, trials, budget)
+    told = 0
+    for trial, result in zip(trials, results):
+        if trial not in kept:
+            continue
+        value, reason = objective_value(result, penalty)
+        try:
+            trial.set_user_attr("eval", result.as_attrs())
+            trial.set_user_attr("failed", reason or False)
+            study.tell(trial, value)
+            told += 1
+        except optuna.exceptions.UpdateFinishedTrialError:
+            log.warning("trial %d was failed by another worker before its tell; its result is dropped", trial.number)
+        if not reason and value > penalty:
+            log.warning("trial %d: CoT %.1f J/m is above the task penalty %.1f", trial.number, value, penalty)
+    return told
+
+
+def _evaluate(evaluator: BatchEvaluator, trials: list[Trial], seed: int) -> list[EvalResult]:
+    designs = np.array([space.snapped_vector(t.params) for t in trials], dtype=np.float64)
+    return check_results(evaluator(designs, seed), len(trials))
+
+
+def _best(study: optuna.Study) -> tuple[FrozenTrial | None, int]:
+    complete = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+    failed = sum(1 for t in complete if t.user_attrs.get("failed"))
+    best = min(complete, key=lambda t: (t.value, t.number)) if complete else None
+    return best, failed
+
+
+def select(
+    evaluator: BatchEvaluator,
+    task: Task,
+    *,
+    budget: int,
+    storage: object = "sqlite:///runs/select/study.db",
+    study_name: str | None = None,
+    seed: int = 0,
+    plan: BatchPlan | None = None,
+    sampler: SamplerConfig | None = None,
+    policy: str = "unknown",
+    max_retries: int = 1,
+    orphan_after_s: float = workers.DEFAULT_ORPHAN_AFTER_S,
+    wait_for_others: bool = True,
+    poll_s: float = 1.0,
+    progress: Callable[[Progress], None] | None = None,
+) -> SelectionResult:
+    """Run (or continue) a TPE design-selection study until it holds `budget` COMPLETE trials.
+
+    Args:
+      evaluator: evaluates a batch of designs under one seed (see `evaluator.BatchEvaluator`).
+      task: the task; its penalty scores failed designs, its digest guards the study on resume.
+      budget: COMPLETE trials wanted in the study in all (not in this call).
+      storage: a storage URL (see `storage.open_storage`), an opened `StorageHandle` or an Optuna
+        storage object.
+      study_name: defaults to `default_study_name(task, policy, seed)`.
+      seed: the study's seed: every design is evaluated under it, and TPE's draws derive from it.
+      plan: batch sizes; default `BatchPlan.thesis()`.
+      sampler: TPE settings; default Tab. IX.
+      policy: names the policy/evaluator, stored with the study and checked on resume.
+      max_retries: times a stale trial's design is re-enqueued.
+      orphan_after_s: age after which an untagged RUNNING trial counts as stale.
+      wait_for_others: when the rest of the budget is being evaluated by other workers, wait for
+        them (and take over their trials if they die) instead of returning at once.
+      poll_s: seconds between looks while waiting.
+      progress: called after every round.
+
+    Returns:
+      The study's best design so far (`SelectionResult`).
+
+    Raises:
+      SelectionError: bad arguments, or a study started with another task, policy or seed.
+      StorageError: a storage that cannot be opened.
+      EvaluatorError: an evaluator answer of the wrong shape (the batch's trials are failed).
+    """
+    _positive_int("budget", budget)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise SelectionError(f"seed = {seed!r} is out of range; allowed: an integer >= 0")
+    if isinstance(max_retries, bool) or not isinstance(max_retries, int) or max_retries < 0:
+        raise SelectionError(f"max_retries = {max_retries!r} is out of range; allowed: an integer >= 0")
+    plan = plan or BatchPlan.thesis()
+    sampler = sampler or SamplerConfig()
+    handle = storage if isinstance(storage, StorageHandle) else open_storage(
+        storage, stale_callback=workers.retry_callback(max_retries)  # type: ignore[arg-type]
+    )
+    name = study_name or default_study_name(task, policy, seed)
+    study = _open_study(handle, name, seed, sampler, _study_attrs(task, seed, policy, sampler))
+    me = workers.WorkerIdentity.current()
+    start, session = time.monotonic(), 0
+    while True:
+        workers.reclaim_stale(
+            study, me, max_retries=max_retries, orphan_after_s=orphan_after_s,
+            heartbeat=handle.heartbeat_interval is not None,
+        )
+        c = workers.counts(study)
+        if c.complete >= budget:
+            break
+        n = plan.next_size(c.complete + c.running, budget, sampler.n_startup_trials)
+        if n <= 0:
+            if not wait_for_others:
+                break
+            time.sleep(poll_s)
+            continue
+        trials = _drop_over_budget(study, _ask_batch(study, n, me), budget)
+        if not trials:
+            continue
+        try:
+            with handle.heartbeat([t._trial_id for t in trials]):
+                results = _evaluate(evaluator, trials, seed)
+        except BaseException as exc:
+            _fail(study, trials, "error", f"{type(exc).__name__}: {exc}"[:500])
+            raise
+        session += _tell_batch(study, trials, results, task.penalty, budget)
+        if progress is not None:
+            best, failed = _best(study)
+            progress(Progress(
+                n_complete=workers.counts(study).complete, budget=budget,
+                best_value=best.value if best else math.nan, best_trial=best.number if best else None,
+                n_failed_designs=failed, elapsed_s=time.monotonic() - start, session_trials=session,
+            ))
+    return _result(study, handle, name, session, time.monotonic() - start)
+
+
+def _result(study: optuna.Study, handle: StorageHandle, name: str, session: int, elapsed: float) -> SelectionResult:
+    best, failed = _best(study)
+    if best is None:
+        raise SelectionError(f"study {name!r} in {handle.url} has no complete trial (other workers still running?)")
+    complete = workers.counts(study).complete
+    return SelectionResult(
+        study_name=name,
+        storage_url=handle.url,
+        n_complete=complete,
+        best_trial=best.number,
+        best_value=float(best.value),
+        best_design=space.design_of(best.params),
+        best_params={k: float(v) for k, v in best.params.items()},
+        best_is_penalty=bool(best.user_attrs.get("failed")),
+        n_failed_designs=failed,
+        session_trials=session,
+        elapsed_s=elapsed,
+    )

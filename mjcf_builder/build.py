@@ -1,0 +1,225 @@
+"""`build(design)`: the closed-chain MuJoCo model of one design, written with MjSpec.
+
+Tree per leg (hinges about y unless noted, all frames aligned in the straight-leg reference pose):
+
+    torso ─ hip (abduction, x) ─┬─ thigh (hip_pitch) ─┬─ shank (knee) ── foot (ankle)
+                                │                     └─ parallel_bar ···connect··· foot heel
+                                └─ knee_crank (knee_motor) ── knee_rod ···connect··· shank lever
+
+The two `<connect>` equalities close the pantograph (foot parallel to thigh) and the knee-drive
+parallelogram (knee motor angle = shank angle). Their solref is twice the timestep and their solimp
+stiff, because MuJoCo's default lets such a loop open by ~25 mm under the robot's weight
+(FINDINGS.md). The PEA (Eq. 1) is a one-sided tendon spring on the knee hinge.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from geometry.design import Design
+from geometry.spec import RobotSpec, default_spec
+from mjcf_builder import names
+from mjcf_builder.params import ModelParams, check_payload, model_params
+
+TIMESTEP = 0.004
+SOLVER_ITERATIONS = 2  # FINDINGS.md: closed chains in MJX need 2 Newton iterations to stay stable
+LS_ITERATIONS = 4
+LOOP_SOLREF = (2 * TIMESTEP, 1.0)
+LOOP_SOLIMP = (0.995, 0.9999, 0.001, 0.5, 2.0)
+FOOT_SOLREF = (2 * TIMESTEP, 1.0)  # stiff TPU pad: ~1 mm sink under the robot's weight
+PASSIVE_DAMPING = 0.01
+FOOT_FRICTION = (1.0, 0.02, 0.01)
+
+_HINGE = mujoco.mjtJoint.mjJNT_HINGE
+
+
+def _options(spec: mujoco.MjSpec) -> None:
+    o = spec.option
+    o.timestep = TIMESTEP
+    o.iterations = SOLVER_ITERATIONS
+    o.ls_iterations = LS_ITERATIONS
+    o.solver = mujoco.mjtSolver.mjSOL_NEWTON
+    o.integrator = mujoco.mjtIntegrator.mjINT_EULER
+    o.disableflags |= mujoco.mjtDisableBit.mjDSBL_EULERDAMP
+    spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
+    spec.compiler.degree = False  # every angle in this project is in radians
+    spec.compiler.autolimits = True
+
+
+def _set_inertial(body, p: ModelParams, name: str) -> None:
+    i = p.inertial[name]
+    body.explicitinertial = True
+    body.mass = float(i.mass[0])
+    body.ipos = i.ipos[0].tolist()
+    body.iquat = i.iquat[0].tolist()
+    body.inertia = i.inertia[0].tolist()
+
+
+def _visual_capsule(body, name: str, p: ModelParams, rgba) -> None:
+    body.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_CAPSULE, pos=p.geom_pos[name][0].tolist(),
+                  size=p.geom_size[name][0].tolist(), contype=0, conaffinity=0, group=2, rgba=rgba)
+
+
+def _hinge(body, name: str, rng: tuple[float, float] | None, spec: RobotSpec, actuated: bool,
+           axis=(0.0, 1.0, 0.0)):
+    j = body.add_joint(name=name, type=_HINGE, axis=list(axis))
+    if rng is not None:
+        j.range = list(rng)
+        j.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+    if actuated:
+        j.armature = spec.armature
+        j.damping = [float(spec.actuator["joint_damping"]), 0.0, 0.0]
+        j.frictionloss = float(spec.actuator["joint_frictionloss"])
+    else:
+        j.damping = [PASSIVE_DAMPING, 0.0, 0.0]
+    return j
+
+
+def _leg(spec_m: mujoco.MjSpec, torso, leg: str, p: ModelParams, spec: RobotSpec) -> None:
+    r = spec.joint_ranges
+    b = lambda part: names.body(leg, part)  # noqa: E731
+    link_rgba, drive_rgba = [0.85, 0.45, 0.15, 1], [0.3, 0.3, 0.35, 1]
+    hip = torso.add_body(name=b("hip"), pos=p.body_pos[b("hip")][0].tolist())
+    _set_inertial(hip, p, b("hip"))
+    _hinge(hip, names.joint(leg, "hip_abduction"), r["hip_abduction"], spec, True, axis=(1.0, 0.0, 0.0))
+    hip.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.04, 0.045, 0], quat=[0.7071068, 0.7071068, 0, 0],
+                 pos=[0, names.LEG_SIGNS[leg][1] * spec.leg_plane_y / 2, 0], contype=0, conaffinity=0,
+                 group=2, rgba=[0.15, 0.15, 0.15, 1])
+
+    thigh = hip.add_body(name=b("thigh"), pos=p.body_pos[b("thigh")][0].tolist())
+    _set_inertial(thigh, p, b("thigh"))
+    _hinge(thigh, names.joint(leg, "hip_pitch"), r["hip_pitch"], spec, True)
+    _visual_capsule(thigh, f"{leg}_thigh_visual", p, link_rgba)
+
+    shank = thigh.add_body(name=b("shank"), pos=p.body_pos[b("shank")][0].tolist())
+    _set_inertial(shank, p, b("shank"))
+    lo, hi = r["knee_flexion"]
+    _hinge(shank, names.joint(leg, "knee"), (-hi, -lo), spec, False)
+    _visual_capsule(shank, f"{leg}_shank_visual", p, link_rgba)
+
+    foot = shank.add_body(name=b("foot"), pos=p.body_pos[b("foot")][0].tolist())
+    _set_inertial(foot, p, b("foot"))
+    _hinge(foot, names.joint(leg, "ankle"), None, spec, False)
+    _visual_capsule(foot, f"{leg}_foot_visual", p, link_rgba)
+    foot.add_geom(name=names.foot_geom(leg), type=mujoco.mjtGeom.mjGEOM_SPHERE,
+                  size=[spec.foot_radius, 0, 0], pos=p.geom_pos[names.foot_geom(leg)][0].tolist(),
+                  contype=1, conaffinity=0, condim=3, friction=list(FOOT_FRICTION), group=3,
+                  solref=list(FOOT_SOLREF),
+                  rgba=[0.1, 0.1, 0.1, 1])
+    foot.add_site(name=names.foot_site(leg), pos=p.site_pos[names.foot_site(leg)][0].tolist(),
+                  size=[0.005, 0, 0])
+
+    bar = thigh.add_body(name=b("parallel_bar"), pos=p.body_pos[b("parallel_bar")][0].tolist())
+    _set_inertial(bar, p, b("parallel_bar"))
+    _hinge(bar, names.joint(leg, "parallel_bar"), None, spec, False)
+    _visual_capsule(bar, f"{leg}_parallel_bar_visual", p, drive_rgba)
+
+    crank = hip.add_body(name=b("knee_crank"), pos=p.body_pos[b("knee_crank")][0].tolist())
+    _set_inertial(crank, p, b("knee_crank"))
+    _hinge(crank, names.joint(leg, "knee_motor"), r["knee_motor"], spec, True)
+
+    rod = crank.add_body(name=b("knee_rod"), pos=p.body_pos[b("knee_rod")][0].tolist())
+    _set_inertial(rod, p, b("knee_rod"))
+    _hinge(rod, names.joint(leg, "knee_rod"), None, spec, False)
+    _visual_capsule(rod, f"{leg}_knee_rod_visual", p, drive_rgba)
+
+    for loop, body1, body2 in (("knee_drive", "knee_rod", "shank"), ("pantograph", "parallel_bar", "foot")):
+        eq = spec_m.add_equality(name=names.equality(leg, loop), type=mujoco.mjtEq.mjEQ_CONNECT,
+                                 objtype=mujoco.mjtObj.mjOBJ_BODY, name1=b(body1), name2=b(body2))
+        data = np.zeros(len(eq.data))
+        data[0:3], data[3:6] = (a[0] for a in p.connect[eq.name])
+        eq.data = data.tolist()
+        eq.solref = list(LOOP_SOLREF)
+        eq.solimp = list(LOOP_SOLIMP)
+
+    tendon = spec_m.add_tendon(name=names.spring_tendon(leg))
+    tendon.wrap_joint(names.joint(leg, "knee"), -1.0)  # tendon length = knee flexion q
+    stiffness, springlength = (a[0] for a in p.spring[tendon.name])
+    tendon.stiffness = [float(stiffness), 0.0, 0.0]
+    tendon.springlength = springlength.tolist()
+
+
+def _actuators(spec_m: mujoco.MjSpec, spec: RobotSpec) -> None:
+    """Position servos as the CyberGear runs them: τ = Kp(ctrl - q) - Kd q̇, clipped to ±12 N·m.
+
+    The spring feed-forward enters as a control shift (ctrl = q_des + τ_ff / Kp), so the force limit
+    applies to the motor's whole torque, as on the real motor.
+    """
+    kp, kd = spec.kp(), spec.kd()
+    limit = float(spec.actuator["peak_torque"])
+    for leg in names.LEGS:
+        for j, joint in enumerate(names.MOTOR_JOINTS):
+            a = spec_m.add_actuator(name=names.actuator(leg, joint), target=names.joint(leg, joint),
+                                    trntype=mujoco.mjtTrn.mjTRN_JOINT)
+            a.gaintype = mujoco.mjtGain.mjGAIN_FIXED
+            a.biastype = mujoco.mjtBias.mjBIAS_AFFINE
+            gain = np.zeros(10)
+            gain[0] = kp[j]
+            bias = np.zeros(10)
+            bias[1], bias[2] = -kp[j], -kd[j]
+            a.gainprm, a.biasprm = gain.tolist(), bias.tolist()
+            a.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+            a.forcerange = [-limit, limit]
+            a.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
+
+
+def _sensors(spec_m: mujoco.MjSpec) -> None:
+    S = mujoco.mjtSensor
+    for name, kind in ((names.SENSOR_QUAT, S.mjSENS_FRAMEQUAT), (names.SENSOR_GYRO, S.mjSENS_GYRO),
+                       (names.SENSOR_ACC, S.mjSENS_ACCELEROMETER), (names.SENSOR_VEL, S.mjSENS_VELOCIMETER)):
+        s = spec_m.add_sensor(name=name, type=kind, objname=names.IMU_SITE)
+        s.objtype = mujoco.mjtObj.mjOBJ_SITE
+
+
+def build(design: Design, *, payload_kg: float = 0.0, spec: RobotSpec | None = None) -> mujoco.MjSpec:
+    """The MjSpec of `design` (robot only; `scene` adds floor and light)."""
+    spec = spec or default_spec()
+    payload_kg = check_payload(payload_kg)
+    p = model_params(design.as_vector()[None], spec, payload_kg)
+    m = mujoco.MjSpec()
+    m.modelname = "dogger"
+    _options(m)
+    torso = m.worldbody.add_body(name=names.TORSO, pos=[0, 0, float(p.home_height[0])])
+    torso.add_freejoint(name="root")
+    _set_inertial(torso, p, names.TORSO)
+    torso.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[s / 2 for s in spec.torso_size], contype=0,
+                   conaffinity=0, group=2, rgba=[0.2, 0.25, 0.3, 1])
+    torso.add_site(name=names.IMU_SITE, pos=list(spec.imu_pos), size=[0.01, 0, 0])
+    if payload_kg > 0:
+        load = torso.add_body(name=names.PAYLOAD, pos=[0, 0, spec.torso_size[2] / 2 + PAYLOAD_HALF_Z])
+        _set_inertial(load, p, names.PAYLOAD)
+        load.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.08, 0.05, PAYLOAD_HALF_Z], contype=0,
+                      conaffinity=0, group=2, rgba=[0.6, 0.6, 0.65, 1])
+    for leg in names.LEGS:
+        _leg(m, torso, leg, p, spec)
+    _actuators(m, spec)
+    _sensors(m)
+    _home_key(m, p, spec)
+    return m
+
+
+PAYLOAD_HALF_Z = 0.03
+
+
+def _home_key(m: mujoco.MjSpec, p: ModelParams, spec: RobotSpec) -> None:
+    """The standing pose, with targets trimmed by the static load so the robot stands at its height."""
+    model = m.compile()
+    qpos = np.zeros(model.nq)
+    qpos[0:3] = [0.0, 0.0, float(p.home_height[0])]
+    qpos[3] = 1.0
+    for name, value in p.home_joint.items():
+        qpos[model.jnt_qposadr[model.joint(name).id]] = value[0]
+    kp = np.tile(spec.kp(), 4)
+    ctrl = p.standing_motor[0] + p.static_torque[0] / kp
+    m.add_key(name=names.HOME_KEY, qpos=qpos.tolist(), ctrl=ctrl.tolist())
+
+
+def compile_model(design: Design, *, payload_kg: float = 0.0, scene: bool = True) -> mujoco.MjModel:
+    """Compiled MjModel of the design, on a floor when `scene` is true."""
+    from mjcf_builder.scene import add_scene
+
+    m = build(design, payload_kg=payload_kg)
+    if scene:
+        add_scene(m)
+    return m.compile()

@@ -1,0 +1,244 @@
+"""The one function that turns designs into model quantities: `model_params(designs)`.
+
+It reads the parts IR (`geometry.parts.batch_parts`) for N designs at once and returns, per named
+MJCF element, every design-dependent value: body positions and inertials, geom and site positions,
+loop-closure anchors, spring parameters and the home pose. `build` uses it with N = 1 to write the
+MjSpec; `design_fields` uses it with N designs to fill batched MjModel fields. Both therefore agree by
+construction, and `tests/mjcf_builder` checks the compiled models field by field.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from geometry.kinematics import LegLengths, direction, standing_pose
+from geometry.parts import BatchParts, batch_parts
+from geometry.spec import RobotSpec, default_spec
+from mjcf_builder import names
+
+# Leg-local lateral offsets (m, positive = outward) of the bodies that run beside the thigh/shank plane.
+BAR_Y = 0.008
+ROD_Y = -0.008
+CRANK_Y = -0.015
+
+
+@dataclasses.dataclass(frozen=True)
+class Inertial:
+    mass: np.ndarray  # (N,)
+    ipos: np.ndarray  # (N, 3)
+    iquat: np.ndarray  # (N, 4) wxyz, principal axes
+    inertia: np.ndarray  # (N, 3) principal moments
+
+
+@dataclasses.dataclass(frozen=True)
+class ModelParams:
+    n: int
+    body_pos: dict[str, np.ndarray]
+    inertial: dict[str, Inertial]
+    geom_pos: dict[str, np.ndarray]
+    geom_size: dict[str, np.ndarray]
+    site_pos: dict[str, np.ndarray]
+    connect: dict[str, tuple[np.ndarray, np.ndarray]]  # anchor in body1, anchor in body2
+    spring: dict[str, tuple[np.ndarray, np.ndarray]]  # stiffness (N,), springlength (N, 2)
+    home_joint: dict[str, np.ndarray]  # joint name -> (N,)
+    home_height: np.ndarray  # torso z (N,)
+    standing_motor: np.ndarray  # (N, 12) standing targets, actuator order
+    static_torque: np.ndarray  # (N, 12) motor torques that hold the standing pose (feet loaded equally)
+
+
+# ----- raw-moment arithmetic over a batch ----------------------------------------------------------
+
+def _moments(mass, first, second):
+    return (np.asarray(mass, dtype=np.float64), np.asarray(first, dtype=np.float64),
+            np.asarray(second, dtype=np.float64))
+
+
+def _add(*ms):
+    return tuple(sum(m[i] for m in ms) for i in range(3))
+
+
+def _moved(m, offset):
+    mass, first, second = m
+    o = np.broadcast_to(offset, first.shape)
+    f2 = first + mass[:, None] * o
+    s2 = (second + first[:, :, None] * o[:, None, :] + o[:, :, None] * first[:, None, :]
+          + mass[:, None, None] * o[:, :, None] * o[:, None, :])
+    return mass, f2, s2
+
+
+def _mirror_y(m, sy: float):
+    if sy > 0:
+        return m
+    flip = np.array([1.0, -1.0, 1.0])
+    mass, first, second = m
+    return mass, first * flip, second * flip[:, None] * flip[None, :]
+
+
+def _box(mass: float, size, centre, n: int):
+    sigma = np.diag(np.asarray(size, dtype=np.float64) ** 2 / 12.0) * mass
+    m = (np.full(n, mass), np.zeros((n, 3)), np.broadcast_to(sigma, (n, 3, 3)).copy())
+    return _moved(m, np.broadcast_to(np.asarray(centre, dtype=np.float64), (n, 3)))
+
+
+def _quat_from_matrix(r: np.ndarray) -> np.ndarray:
+    """Rotation matrices (N, 3, 3) to unit quaternions (N, 4) wxyz with w >= 0."""
+    m = r
+    t = np.trace(m, axis1=1, axis2=2)
+    q = np.empty((len(m), 4))
+    cands = np.stack([t, m[:, 0, 0], m[:, 1, 1], m[:, 2, 2]], axis=1)
+    k = np.argmax(cands, axis=1)
+    for i in range(len(m)):  # branch per row for numerical stability (N is at most tens of thousands)
+        a = m[i]
+        if k[i] == 0:
+            s = 2.0 * np.sqrt(1.0 + t[i])
+            q[i] = [0.25 * s, (a[2, 1] - a[1, 2]) / s, (a[0, 2] - a[2, 0]) / s, (a[1, 0] - a[0, 1]) / s]
+        elif k[i] == 1:
+            s = 2.0 * np.sqrt(1.0 + a[0, 0] - a[1, 1] - a[2, 2])
+            q[i] = [(a[2, 1] - a[1, 2]) / s, 0.25 * s, (a[0, 1] + a[1, 0]) / s, (a[0, 2] + a[2, 0]) / s]
+        elif k[i] == 2:
+            s = 2.0 * np.sqrt(1.0 + a[1, 1] - a[0, 0] - a[2, 2])
+            q[i] = [(a[0, 2] - a[2, 0]) / s, (a[0, 1] + a[1, 0]) / s, 0.25 * s, (a[1, 2] + a[2, 1]) / s]
+        else:
+            s = 2.0 * np.sqrt(1.0 + a[2, 2] - a[0, 0] - a[1, 1])
+            q[i] = [(a[1, 0] - a[0, 1]) / s, (a[0, 2] + a[2, 0]) / s, (a[1, 2] + a[2, 1]) / s, 0.25 * s]
+    q *= np.where(q[:, :1] < 0, -1.0, 1.0)
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def inertial_of(m, what: str) -> Inertial:
+    """Raw moments (about the body origin) to MuJoCo's inertial: CoM, principal frame and moments."""
+    mass, first, second = m
+    if np.any(~(mass > 0)):
+        raise ValueError(f"{what}: non-positive mass in the batch")
+    com = first / mass[:, None]
+    sigma_c = second - mass[:, None, None] * com[:, :, None] * com[:, None, :]
+    inertia = np.trace(sigma_c, axis1=1, axis2=2)[:, None, None] * np.eye(3) - sigma_c
+    evals, evecs = np.linalg.eigh(0.5 * (inertia + np.swapaxes(inertia, 1, 2)))
+    evecs[np.linalg.det(evecs) < 0, :, 0] *= -1
+    if np.any(evals[:, 0] <= 1e-12 * evals[:, 2]):
+        raise ValueError(f"{what}: degenerate inertia in the batch")
+    return Inertial(mass, com, _quat_from_matrix(evecs), evals)
+
+
+# ----- the model quantities -------------------------------------------------------------------------
+
+def _leg_bodies(bp: BatchParts, spec: RobotSpec, leg: str, L: LegLengths) -> dict[str, tuple]:
+    """Raw moments of each body of one leg, in its body frame."""
+    n = len(bp.designs)
+    sx, sy = names.LEG_SIGNS[leg]
+    part = lambda k: _moments(bp.mass[k], bp.first[k], bp.second[k])  # noqa: E731
+    z = lambda v: np.stack([np.zeros(n), np.zeros(n), np.asarray(v) + np.zeros(n)], axis=1)  # noqa: E731
+    spring_mass = spec.spring_mass * bp.present["spring_wheel"].astype(np.float64)
+    extras = [_box(item.mass_kg, item.size_m, (0.0, 0.0, 0.0), n) for item in spec.masses if item.body == "thigh"]
+    thigh = _add(part("thigh"), *[_moved(e, z(-L.thigh / 2)) for e in extras],
+                 _moved(_moments(spring_mass, np.zeros((n, 3)), np.zeros((n, 3, 3))),
+                        z(-L.thigh + spec.bar_offset / 2)))
+    shank = _add(part("shank"), part("spring_wheel"),
+                 _moved(part("wire_clamp"), bp.frames["shank"]["wire_anchor"]))
+    foot = _add(part("foot"), _moved(part("foot_pad"), bp.frames["foot"]["foot_contact"]))
+    hip_items = [_box(i.mass_kg, i.size_m, (0.0, spec.leg_plane_y / 2, 0.0), n)
+                 for i in spec.masses if i.body == "hip"]
+    bodies = {"hip": _add(*hip_items), "thigh": thigh, "shank": shank, "foot": foot,
+              "parallel_bar": part("parallel_bar"), "knee_rod": part("knee_rod"),
+              "knee_crank": part("knee_crank")}
+    return {k: _mirror_y(v, sy) for k, v in bodies.items()}
+
+
+def _leg_positions(spec: RobotSpec, leg: str, L: LegLengths, n: int) -> dict[str, np.ndarray]:
+    sx, sy = names.LEG_SIGNS[leg]
+    lever = direction(spec.lever_angle) * spec.crank_radius  # (x, z)
+    row = lambda x, y, zz: np.stack(np.broadcast_arrays(  # noqa: E731
+        np.asarray(x, float) + np.zeros(n), np.asarray(y, float) + np.zeros(n), np.asarray(zz, float) + np.zeros(n)), 1)
+    return {
+        "hip": row(sx * spec.hip_x, sy * spec.hip_y, spec.hip_z),
+        "thigh": row(0.0, sy * spec.leg_plane_y, 0.0),
+        "shank": row(0.0, 0.0, -L.thigh),
+        "foot": row(0.0, 0.0, -L.shank),
+        "parallel_bar": row(0.0, sy * BAR_Y, -L.thigh + spec.bar_offset),
+        "knee_crank": row(0.0, sy * (spec.leg_plane_y + CRANK_Y), 0.0),
+        "knee_rod": row(lever[0], sy * (ROD_Y - CRANK_Y), lever[1]),
+    }
+
+
+def model_params(designs: np.ndarray, spec: RobotSpec | None = None, payload_kg: float = 0.0) -> ModelParams:
+    """Every design-dependent model quantity for designs of shape (N, 5)."""
+    spec = spec or default_spec()
+    bp = batch_parts(designs, spec)
+    n = len(bp.designs)
+    L = LegLengths.of_vectors(bp.designs, spec)
+    pose = standing_pose(L, spec)
+    body_pos, inertial, geom_pos, geom_size, site_pos, connect, spring, home = {}, {}, {}, {}, {}, {}, {}, {}
+    torso_items = [_box(i.mass_kg, i.size_m, i.pos_m, n) for i in spec.masses if i.body == "torso"]
+    inertial[names.TORSO] = inertial_of(_add(*torso_items), names.TORSO)
+    lever = direction(spec.lever_angle) * spec.crank_radius
+    r = bp.designs[:, 3] / 2000.0
+    o = bp.designs[:, 4] / 1000.0
+    standing = np.zeros((n, 12))
+    for li, leg in enumerate(names.LEGS):
+        sx, sy = names.LEG_SIGNS[leg]
+        for part, m in _leg_bodies(bp, spec, leg, L).items():
+            inertial[names.body(leg, part)] = inertial_of(m, names.body(leg, part))
+        for part, p in _leg_positions(spec, leg, L, n).items():
+            body_pos[names.body(leg, part)] = p
+        zeros = np.zeros(n)
+        col = lambda x, y, zz: np.stack([x + zeros, y + zeros, zz + zeros], axis=1)  # noqa: E731
+        geom_pos[names.foot_geom(leg)] = col(0.0, 0.0, -L.foot)
+        site_pos[names.foot_site(leg)] = col(0.0, 0.0, -L.foot)
+        for part, length in (("thigh", L.thigh), ("shank", L.shank), ("foot", L.foot),
+                             ("parallel_bar", L.shank), ("knee_rod", L.thigh)):
+            geom_pos[f"{leg}_{part}_visual"] = col(0.0, 0.0, -length / 2)
+            geom_size[f"{leg}_{part}_visual"] = col(0.008, length / 2, 0.0)
+        connect[names.equality(leg, "knee_drive")] = (col(0.0, 0.0, -L.thigh),
+                                                      col(lever[0], sy * ROD_Y, lever[1]))
+        connect[names.equality(leg, "pantograph")] = (col(0.0, 0.0, -L.shank),
+                                                      col(0.0, sy * BAR_Y, spec.bar_offset))
+        # Eq. 1 as a one-sided tendon spring on the knee flexion q = -knee hinge:
+        # stiffness c_s r², force only while q > -o/r.
+        with np.errstate(divide="ignore", invalid="ignore"):
+            onset = np.where(r > 0, -o / np.where(r > 0, r, 1.0), 0.0)
+        spring[names.spring_tendon(leg)] = (spec.spring_stiffness * r**2,
+                                            np.stack([np.full(n, -10.0), onset], axis=1))
+        q = pose.knee_flexion
+        for jname, value in (("hip_abduction", 0.0), ("hip_pitch", pose.hip_pitch), ("knee_motor", pose.knee_motor),
+                             ("knee", -q), ("ankle", q), ("parallel_bar", -q), ("knee_rod", q)):
+            home[names.joint(leg, jname)] = np.asarray(value, dtype=np.float64) + zeros
+        standing[:, 3 * li + 1] = pose.hip_pitch
+        standing[:, 3 * li + 2] = pose.knee_motor
+    if payload_kg > 0:
+        inertial[names.PAYLOAD] = inertial_of(_box(payload_kg, PAYLOAD_SIZE, (0.0, 0.0, 0.0), n), names.PAYLOAD)
+    total_mass = sum(i.mass for i in inertial.values())
+    static = static_motor_torque(L, pose, spec, total_mass * GRAVITY / 4.0)
+    return ModelParams(n, body_pos, inertial, geom_pos, geom_size, site_pos, connect, spring, home,
+                       pose.hip_height - spec.hip_z, standing, static)
+
+
+GRAVITY = 9.81
+
+
+def static_motor_torque(L: LegLengths, pose, spec: RobotSpec, foot_force: np.ndarray) -> np.ndarray:
+    """Motor torques (N, 12) that hold the standing pose with `foot_force` (N) up on every foot.
+
+    τ = -Jᵀf with the analytic Jacobian of the foot contact in the motor angles (abduction about x
+    at the leg plane's offset; in the plane F = (L1 + L3)·u(θ1) + L2·u(θ2)). Leg masses are neglected.
+    """
+    n = len(np.atleast_1d(foot_force))
+    out = np.zeros((n, 12))
+    for li, leg in enumerate(names.LEGS):
+        sy = names.LEG_SIGNS[leg][1]
+        out[:, 3 * li + 0] = -foot_force * sy * spec.leg_plane_y
+        out[:, 3 * li + 1] = -foot_force * (L.thigh + L.foot) * np.sin(pose.hip_pitch)
+        out[:, 3 * li + 2] = -foot_force * L.shank * np.sin(pose.knee_motor)
+    return out
+
+
+PAYLOAD_SIZE = (0.16, 0.10, 0.06)  # 2 kg of steel plates strapped on the torso
+MAX_PAYLOAD_KG = 10.0
+
+
+def check_payload(payload_kg: float) -> float:
+    x = float(payload_kg)
+    if not np.isfinite(x) or x < 0 or x > MAX_PAYLOAD_KG:
+        raise ValueError(f"payload_kg = {payload_kg!r} is out of range; allowed: 0 to {MAX_PAYLOAD_KG:g} kg")
+    return x

@@ -1,0 +1,334 @@
+"""deploy.toml: the schema of a bundle's robot settings, parsed strictly (stdlib tomllib only).
+
+Every table is a frozen dataclass; every key has a kind, and where it is a list, a length. Unknown
+tables or keys, wrong types and wrong lengths are refused with `BundleError` naming the key. Keys with a
+default may be left out; `DeployConfig.to_dict` always writes all of them. docs/robot.md lists the schema.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from typing import Any, Mapping
+
+from robot import cybergear as cg
+from robot.commands import CommandBounds
+from robot.energy import PowerModel
+from robot.errors import BundleError
+from robot.observation import ACTUATOR_NAMES, DEFAULT_LAYOUT, NUM_JOINTS, ObsLayout
+
+BUNDLE_FORMAT = "dogger-bundle-1"
+N = NUM_JOINTS
+
+
+def _key(kind: str, default: Any = dataclasses.MISSING, n: int | None = None) -> Any:
+    """A dataclass field with its TOML kind: float, int, str, bool, floats, ints, strs, ids, pair."""
+    meta = {"kind": kind, "n": n}
+    if isinstance(default, (list, tuple)):
+        value = tuple(default)
+        return dataclasses.field(default_factory=lambda: value, metadata=meta)
+    return dataclasses.field(default=default, metadata=meta)
+
+
+@dataclasses.dataclass(frozen=True)
+class DesignTable:
+    vector: tuple[float, ...] = _key("floats", n=5)  # [λ1, λ2, λ3, ø mm, o mm]
+
+
+@dataclasses.dataclass(frozen=True)
+class ActionTable:
+    standing_pose: tuple[float, ...] = _key("floats", n=N)  # rad, joint coordinates
+    scale: tuple[float, ...] = _key("floats", n=N)  # q_des = standing + scale * action
+    lower: tuple[float, ...] = _key("floats", n=N)  # q_des bounds, rad
+    upper: tuple[float, ...] = _key("floats", n=N)
+
+
+@dataclasses.dataclass(frozen=True)
+class ControlTable:
+    rate_hz: float = _key("float", 50.0)
+    kp: tuple[float, ...] = _key("floats", n=N)  # N·m/rad
+    kd: tuple[float, ...] = _key("floats", n=N)  # N·m·s/rad
+    damping_kd: float = _key("float", 1.0)  # Kd of the safe (damping) state, Kp = 0
+    torque_limit: float = _key("float", 12.0)  # |τ_ff| clip, N·m
+    stand_up_s: float = _key("float", 2.0)  # ramp from the measured pose to standing before the policy
+
+
+@dataclasses.dataclass(frozen=True)
+class SpringTable:
+    c_s: float = _key("float", 4180.0)  # N/m
+    gain: float = _key("float", 1.0)  # 1 cancels the spring (Sec. III-C3)
+
+
+@dataclasses.dataclass(frozen=True)
+class CanTable:
+    interface: str = _key("str", "socketcan")
+    channels: tuple[str, ...] = _key("strs", ("can0", "can1", "can2", "can3"), n=4)  # FL, FR, RL, RR
+    motor_ids: tuple[tuple[int, ...], ...] = _key("ids", ((1, 2, 3), (4, 5, 6), (7, 8, 9), (10, 11, 12)))
+    host_id: int = _key("int", cg.DEFAULT_HOST_ID)
+    position_range: float = _key("range", cg.POSITION_RANGE_12_5)  # 12.5 or "4pi" (HARDWARE.md §1.4)
+    reply_timeout_s: float = _key("float", 0.005)
+    motor_sign: tuple[float, ...] = _key("floats", (1.0,) * N, n=N)  # joint = sign * motor + offset
+    zero_offset: tuple[float, ...] = _key("floats", (0.0,) * N, n=N)  # joint angle at motor zero, rad
+
+
+@dataclasses.dataclass(frozen=True)
+class CommandsTable:
+    vx: tuple[float, ...] = _key("pair", (-0.6, 0.6))
+    vy: tuple[float, ...] = _key("pair", (-0.8, 0.6))
+    yaw: tuple[float, ...] = _key("pair", (-1.0, 1.0))
+    timeout_s: float = _key("float", 1.0)  # lost stream after this long without a valid message
+    first_message_s: float = _key("float", 30.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class SafetyTable:
+    max_temperature_c: float = _key("float", 75.0)  # the firmware warns at 75, faults at 80
+    imu_timeout_s: float = _key("float", 0.1)
+    max_missed_replies: int = _key("int", 1)  # consecutive missed replies of one motor before damping
+
+
+@dataclasses.dataclass(frozen=True)
+class TelemetryTable:
+    rate_hz: float = _key("float", 25.0)
+    batch_s: float = _key("float", 2.5)
+    port: int = _key("int", 9100)
+
+
+@dataclasses.dataclass(frozen=True)
+class PowerBoardTable:
+    enabled: bool = _key("bool", True)
+    interface: str = _key("str", "socketcan")
+    channel: str = _key("str", "can4")
+    board_id: int = _key("int", 32)
+    host_id: int = _key("int", 0)
+
+
+@dataclasses.dataclass(frozen=True)
+class ImuTable:
+    i2c_bus: int = _key("int", 1)
+    address: int = _key("int", 0x68)
+    dmp_image: str = _key("str", "/opt/dogger/mpu6050_dmp20.bin")
+
+
+@dataclasses.dataclass(frozen=True)
+class ModelTable:
+    file: str = _key("str", "model/scene.xml")  # relative to the bundle
+    actuators: tuple[str, ...] = _key("strs", ACTUATOR_NAMES, n=N)
+    imu_quat_sensor: str = _key("str", "imu_quat")
+    imu_gyro_sensor: str = _key("str", "imu_gyro")
+    torso_body: str = _key("str", "torso")
+
+
+@dataclasses.dataclass(frozen=True)
+class EnergyTable:
+    resistance_ohm: float = _key("float", 0.45)
+    torque_constant: float = _key("float", 0.87)
+    velocity_constant: float = _key("float", 0.53)
+    system_power_w: float = _key("float", 16.2)
+
+
+_TABLES: dict[str, type] = {
+    "design": DesignTable, "action": ActionTable, "control": ControlTable, "spring": SpringTable,
+    "can": CanTable, "commands": CommandsTable, "safety": SafetyTable, "telemetry": TelemetryTable,
+    "power_board": PowerBoardTable, "imu": ImuTable, "model": ModelTable, "energy": EnergyTable,
+}
+_REQUIRED_TABLES = ("design", "observation", "action", "control")
+
+
+def _is_num(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _value(kind: str, n: int | None, v: Any, where: str) -> Any:
+    if kind == "float":
+        if not _is_num(v):
+            raise BundleError(f"{where} must be a finite number, got {v!r}")
+        return float(v)
+    if kind == "int":
+        if not _is_int(v):
+            raise BundleError(f"{where} must be an integer, got {v!r}")
+        return v
+    if kind == "str":
+        if not isinstance(v, str):
+            raise BundleError(f"{where} must be a string, got {v!r}")
+        return v
+    if kind == "bool":
+        if not isinstance(v, bool):
+            raise BundleError(f"{where} must be true or false, got {v!r}")
+        return v
+    if kind == "range":
+        try:
+            return cg.position_range(v)
+        except (ValueError, TypeError) as exc:
+            raise BundleError(f"{where}: {exc}") from None
+    if not isinstance(v, (list, tuple)):
+        raise BundleError(f"{where} must be a list, got {v!r}")
+    want = 2 if kind == "pair" else n
+    if want is not None and len(v) != want:
+        raise BundleError(f"{where} must have {want} values, got {len(v)}")
+    if kind in ("floats", "pair"):
+        if not all(_is_num(x) for x in v):
+            raise BundleError(f"{where} must hold finite numbers, got {v!r}")
+        return tuple(float(x) for x in v)
+    if kind == "strs":
+        if not all(isinstance(x, str) for x in v):
+            raise BundleError(f"{where} must hold strings, got {v!r}")
+        return tuple(v)
+    if kind == "ids":
+        if len(v) != 4 or not all(isinstance(r, (list, tuple)) and len(r) == 3 and all(map(_is_int, r)) for r in v):
+            raise BundleError(f"{where} must be 4 lists (FL, FR, RL, RR) of 3 integer motor ids, got {v!r}")
+        return tuple(tuple(r) for r in v)
+    raise AssertionError(kind)  # unreachable: kinds are fixed above
+
+
+def _table(cls: type, data: Any, name: str) -> Any:
+    if not isinstance(data, Mapping):
+        raise BundleError(f"deploy.toml: [{name}] must be a table")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        raise BundleError(f"deploy.toml: unknown key(s) {', '.join(unknown)} in [{name}]; keys: {', '.join(fields)}")
+    values = {}
+    for key, f in fields.items():
+        where = f"deploy.toml: {name}.{key}"
+        if key not in data:
+            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+                raise BundleError(f"{where} is missing")
+            continue
+        values[key] = _value(f.metadata["kind"], f.metadata["n"], data[key], where)
+    return cls(**values)
+
+
+@dataclasses.dataclass(frozen=True)
+class DeployConfig:
+    """All of deploy.toml."""
+
+    design: DesignTable
+    observation: ObsLayout
+    action: ActionTable
+    control: ControlTable
+    spring: SpringTable = SpringTable()
+    can: CanTable = CanTable()
+    commands: CommandsTable = CommandsTable()
+    safety: SafetyTable = SafetyTable()
+    telemetry: TelemetryTable = TelemetryTable()
+    power_board: PowerBoardTable = PowerBoardTable()
+    imu: ImuTable = ImuTable()
+    model: ModelTable = ModelTable()
+    energy: EnergyTable = EnergyTable()
+    format: str = BUNDLE_FORMAT
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> "DeployConfig":
+        """Parse and validate; BundleError names the table and key."""
+        allowed = set(_TABLES) | {"observation", "format"}
+        unknown = sorted(set(data) - allowed)
+        if unknown:
+            raise BundleError(f"deploy.toml: unknown table(s) {', '.join(unknown)}; tables: {', '.join(sorted(allowed))}")
+        if data.get("format") != BUNDLE_FORMAT:
+            raise BundleError(f"deploy.toml: format must be {BUNDLE_FORMAT!r}, got {data.get('format')!r}")
+        for name in _REQUIRED_TABLES:
+            if name not in data:
+                raise BundleError(f"deploy.toml: table [{name}] is missing")
+        try:
+            layout = ObsLayout.from_dict(data["observation"])
+        except ValueError as exc:
+            raise BundleError(f"deploy.toml: [observation]: {exc}") from None
+        tables = {name: _table(cls_, data[name], name) for name, cls_ in _TABLES.items() if name in data}
+        config = cls(observation=layout, **tables)
+        _check(config)
+        return config
+
+    @classmethod
+    def from_toml(cls, text: str) -> "DeployConfig":
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise BundleError(f"deploy.toml: malformed TOML: {exc}") from None
+        return cls.from_dict(data)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain lists/scalars for a TOML writer; `from_dict(to_dict())` round-trips."""
+        out: dict[str, Any] = {"format": self.format, "observation": self.observation.to_dict()}
+        for name in _TABLES:
+            table = getattr(self, name)
+            out[name] = {f.name: _plain(getattr(table, f.name)) for f in dataclasses.fields(table)}
+        return out
+
+    # ----- views the runtime uses ------------------------------------------------------------
+    @property
+    def ranges(self) -> cg.Ranges:
+        return cg.Ranges(position=self.can.position_range)
+
+    @property
+    def command_bounds(self) -> CommandBounds:
+        c = self.commands
+        return CommandBounds(vx=tuple(c.vx), vy=tuple(c.vy), yaw=tuple(c.yaw))  # type: ignore[arg-type]
+
+    @property
+    def power_model(self) -> PowerModel:
+        e = self.energy
+        return PowerModel(e.resistance_ohm, e.torque_constant, e.velocity_constant, e.system_power_w)
+
+
+def _plain(v: Any) -> Any:
+    if isinstance(v, tuple):
+        return [_plain(x) for x in v]
+    return v
+
+
+def _check(c: DeployConfig) -> None:
+    """Cross-field checks (ranges, bounds, ids)."""
+    def bad(msg: str) -> None:
+        raise BundleError(f"deploy.toml: {msg}")
+
+    if c.observation != DEFAULT_LAYOUT:
+        bad(f"[observation] {c.observation.to_dict()} differs from this runtime's layout "
+            f"{DEFAULT_LAYOUT.to_dict()}")
+    a = c.action
+    for i in range(N):
+        if not a.lower[i] < a.upper[i]:
+            bad(f"action.lower[{i}] = {a.lower[i]} must be below action.upper[{i}] = {a.upper[i]}")
+        if not a.lower[i] <= a.standing_pose[i] <= a.upper[i]:
+            bad(f"action.standing_pose[{i}] = {a.standing_pose[i]} outside [{a.lower[i]}, {a.upper[i]}]")
+        if a.scale[i] < 0:
+            bad(f"action.scale[{i}] must be >= 0")
+    r = c.ranges
+    k = c.control
+    if not 1.0 <= k.rate_hz <= 1000.0:
+        bad(f"control.rate_hz = {k.rate_hz} outside 1..1000")
+    if any(not 0 <= v <= r.kp_max for v in k.kp) or any(not 0 <= v <= r.kd_max for v in k.kd):
+        bad(f"control.kp must lie in 0..{r.kp_max}, control.kd in 0..{r.kd_max}")
+    if not 0 < k.damping_kd <= r.kd_max:
+        bad(f"control.damping_kd = {k.damping_kd} must lie in (0, {r.kd_max}]")
+    if not 0 < k.torque_limit <= r.torque:
+        bad(f"control.torque_limit = {k.torque_limit} must lie in (0, {r.torque}]")
+    if k.stand_up_s < 0:
+        bad("control.stand_up_s must be >= 0")
+    ids = c.can.motor_ids
+    for leg, row in enumerate(ids):
+        if len(set(row)) != len(row) or any(not 0 <= m <= cg.MAX_MOTOR_ID for m in row):
+            bad(f"can.motor_ids[{leg}] = {list(row)}: ids must be distinct and in 0..{cg.MAX_MOTOR_ID}")
+    if len(set(c.can.channels)) != len(c.can.channels):
+        bad(f"can.channels {list(c.can.channels)} repeat a channel")
+    if not 0 <= c.can.host_id <= 0xFF or c.can.host_id == cg.UID_REPLY_DEST:
+        bad(f"can.host_id = {c.can.host_id} must be 0..255 and not 0xFE")
+    if any(s not in (-1.0, 1.0) for s in c.can.motor_sign):
+        bad("can.motor_sign values must be 1 or -1")
+    positive = {"can.reply_timeout_s": c.can.reply_timeout_s, "commands.timeout_s": c.commands.timeout_s,
+                "safety.imu_timeout_s": c.safety.imu_timeout_s, "telemetry.rate_hz": c.telemetry.rate_hz,
+                "telemetry.batch_s": c.telemetry.batch_s, "spring.c_s": c.spring.c_s}
+    for name, value in positive.items():
+        if value <= 0:
+            bad(f"{name} = {value} must be positive")
+    try:
+        c.command_bounds
+    except ValueError as exc:
+        bad(f"[commands]: {exc}")
+    if c.design.vector[3] < 0 or c.design.vector[4] < 0:
+        bad("design.vector: ø and o must be >= 0")

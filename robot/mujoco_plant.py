@@ -1,0 +1,165 @@
+"""A `Plant` backed by MuJoCo: the bundle's MJCF behind the emulated motors.
+
+`mujoco` is imported when a `MujocoPlant` is built, never at module import, so the robot runtime
+runs without it. The plant finds its 12 actuators by name (the order of deploy.toml
+``model.actuators``, i.e. actuator order 3*leg + joint), requires each to be a plain force motor
+(gear 1, fixed gain 1, no bias), and applies the CyberGear law τ = Kp(p*−p) + Kd(v*−v) + τ_ff,
+clipped to ±12 N·m, as the actuator force at every model timestep. Joint position and velocity are
+the actuator's length and velocity, so it works for any joint transmission.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from robot.energy import PowerModel, motor_power
+from robot.plant import AMBIENT_C, PEAK_TORQUE, JointTargets, PlantMetrics, PlantState, pd_torque
+
+log = logging.getLogger(__name__)
+
+
+class MujocoPlant:
+    """MuJoCo physics for the emulator.
+
+    Args:
+      mjcf_path: the model (or a scene including it).
+      actuator_names: the 12 actuator names in actuator order.
+      imu_quat_sensor: a framequat sensor on the torso (falls back to the torso body's orientation).
+      imu_gyro_sensor: a gyro sensor on the torso (falls back to the torso's local angular velocity).
+      torso_body: the torso body (default: the body of the first free joint).
+      keyframe: keyframe to start from, if the model has it.
+      power: Eq. 4 constants for the energy integral.
+      peak_torque: clip of the control law, N·m.
+    """
+
+    def __init__(self, mjcf_path: str | Path, actuator_names: Sequence[str], *, imu_quat_sensor: str = "imu_quat",
+                 imu_gyro_sensor: str = "imu_gyro", torso_body: str | None = None, keyframe: str = "home",
+                 power: PowerModel = PowerModel(), peak_torque: float = PEAK_TORQUE) -> None:
+        import mujoco
+
+        self._mj = mujoco
+        path = Path(mjcf_path)
+        if not path.is_file():
+            raise FileNotFoundError(f"MJCF {path} not found")
+        try:
+            self.model = mujoco.MjModel.from_xml_path(str(path))
+        except ValueError as exc:
+            raise ValueError(f"MJCF {path} does not load: {exc}") from None
+        self.data = mujoco.MjData(self.model)
+        self.num_joints = len(actuator_names)
+        self.actuators = np.array([self._actuator_id(n) for n in actuator_names], dtype=int)
+        self.power = power
+        self.peak_torque = peak_torque
+        self.targets = JointTargets.zeros(self.num_joints)
+        self._torso = self._find_torso(torso_body)
+        self._quat_adr = self._sensor_adr(imu_quat_sensor, 4)
+        self._gyro_adr = self._sensor_adr(imu_gyro_sensor, 3)
+        key = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_KEY, keyframe)
+        if key >= 0:
+            mujoco.mj_resetDataKeyframe(self.model, self.data, key)
+        mujoco.mj_forward(self.model, self.data)
+        self._t0 = float(self.data.time)
+        self.energy_j = 0.0
+        self.distance_m = 0.0
+        self._last_xy = self.base_position()[:2].copy()
+        self._tau = np.zeros(self.num_joints)
+
+    # ----- set-up helpers ---------------------------------------------------------------------
+    def _actuator_id(self, name: str) -> int:
+        mj, m = self._mj, self.model
+        i = mj.mj_name2id(m, mj.mjtObj.mjOBJ_ACTUATOR, name)
+        if i < 0:
+            names = [mj.mj_id2name(m, mj.mjtObj.mjOBJ_ACTUATOR, k) for k in range(m.nu)]
+            raise ValueError(f"MJCF has no actuator {name!r}; it has: {', '.join(str(n) for n in names)}")
+        plain = (
+            m.actuator_gaintype[i] == mj.mjtGain.mjGAIN_FIXED and abs(m.actuator_gainprm[i, 0] - 1.0) < 1e-12
+            and m.actuator_biastype[i] == mj.mjtBias.mjBIAS_NONE and m.actuator_dyntype[i] == mj.mjtDyn.mjDYN_NONE
+            and abs(m.actuator_gear[i, 0] - 1.0) < 1e-12
+        )
+        if not plain:
+            raise ValueError(f"actuator {name!r} must be a plain <motor> with gear 1 (the emulator applies the "
+                             "CyberGear control law itself)")
+        return i
+
+    def _find_torso(self, name: str | None) -> int:
+        mj, m = self._mj, self.model
+        if name is not None:
+            b = mj.mj_name2id(m, mj.mjtObj.mjOBJ_BODY, name)
+            if b >= 0:
+                return b
+        free = [j for j in range(m.njnt) if m.jnt_type[j] == mj.mjtJoint.mjJNT_FREE]
+        if not free:
+            raise ValueError("MJCF has no free joint; cannot find the torso")
+        return int(m.jnt_bodyid[free[0]])
+
+    def _sensor_adr(self, name: str, dim: int) -> int | None:
+        mj, m = self._mj, self.model
+        s = mj.mj_name2id(m, mj.mjtObj.mjOBJ_SENSOR, name)
+        if s < 0:
+            log.info("MJCF has no sensor %r; using the torso body instead", name)
+            return None
+        if m.sensor_dim[s] != dim:
+            raise ValueError(f"sensor {name!r} has dimension {m.sensor_dim[s]}, expected {dim}")
+        return int(m.sensor_adr[s])
+
+    # ----- Plant protocol -------------------------------------------------------------------
+    def apply(self, targets: JointTargets) -> None:
+        self.targets = targets.copy()
+
+    def step(self, dt: float) -> None:
+        mj, m, d = self._mj, self.model, self.data
+        h = float(m.opt.timestep)
+        n = max(int(round(dt / h)), 1)
+        for _ in range(n):
+            q = d.actuator_length[self.actuators]
+            qd = d.actuator_velocity[self.actuators]
+            tau = pd_torque(q, qd, self.targets, self.peak_torque)
+            d.ctrl[self.actuators] = tau
+            mj.mj_step(m, d)
+            self._tau = tau
+            self.energy_j += float(motor_power(np, tau, qd, self.power)) * h
+        if not np.all(np.isfinite(d.qpos)):
+            raise FloatingPointError(f"MuJoCo state became non-finite at t = {d.time:.3f} s")
+        xy = self.base_position()[:2].copy()
+        self.distance_m += float(np.linalg.norm(xy - self._last_xy))
+        self._last_xy = xy
+
+    def state(self) -> PlantState:
+        d = self.data
+        return PlantState(
+            q=d.actuator_length[self.actuators].copy(),
+            qd=d.actuator_velocity[self.actuators].copy(),
+            torque=self._tau.copy(),
+            temperature_c=np.full(self.num_joints, AMBIENT_C),
+        )
+
+    def imu(self) -> tuple[np.ndarray, np.ndarray]:
+        mj, d = self._mj, self.data
+        if self._quat_adr is not None:
+            quat = d.sensordata[self._quat_adr:self._quat_adr + 4].copy()
+        else:
+            quat = d.xquat[self._torso].copy()
+        if self._gyro_adr is not None:
+            gyro = d.sensordata[self._gyro_adr:self._gyro_adr + 3].copy()
+        else:
+            vel = np.zeros(6)
+            mj.mj_objectVelocity(self.model, d, mj.mjtObj.mjOBJ_BODY, self._torso, vel, 1)
+            gyro = vel[:3]
+        return quat, gyro
+
+    def base_position(self) -> np.ndarray:
+        """Torso position in the world, m."""
+        return self.data.xpos[self._torso].copy()
+
+    def metrics(self) -> PlantMetrics:
+        return PlantMetrics(float(self.data.time) - self._t0, self.energy_j, self.distance_m,
+                            float(self.base_position()[2]))
+
+    def sim_info(self) -> dict[str, Any]:
+        """Model facts for reports."""
+        return {"timestep_s": float(self.model.opt.timestep), "nq": int(self.model.nq),
+                "mass_kg": float(np.sum(self.model.body_mass))}
