@@ -83,26 +83,24 @@ def _box(mass: float, size, centre, n: int):
 
 
 def _quat_from_matrix(r: np.ndarray) -> np.ndarray:
-    """Rotation matrices (N, 3, 3) to unit quaternions (N, 4) wxyz with w >= 0."""
-    m = r
-    t = np.trace(m, axis1=1, axis2=2)
-    q = np.empty((len(m), 4))
-    cands = np.stack([t, m[:, 0, 0], m[:, 1, 1], m[:, 2, 2]], axis=1)
+    """Rotation matrices (N, 3, 3) to unit quaternions (N, 4) wxyz with w >= 0 (Shepperd's method,
+    vectorised: each row uses the largest of the four candidate pivots)."""
+    t = np.trace(r, axis1=1, axis2=2)
+    d0, d1, d2 = r[:, 0, 0], r[:, 1, 1], r[:, 2, 2]
+    cands = np.stack([1 + t, 1 + d0 - d1 - d2, 1 + d1 - d0 - d2, 1 + d2 - d0 - d1], axis=1)
     k = np.argmax(cands, axis=1)
-    for i in range(len(m)):  # branch per row for numerical stability (N is at most tens of thousands)
-        a = m[i]
-        if k[i] == 0:
-            s = 2.0 * np.sqrt(1.0 + t[i])
-            q[i] = [0.25 * s, (a[2, 1] - a[1, 2]) / s, (a[0, 2] - a[2, 0]) / s, (a[1, 0] - a[0, 1]) / s]
-        elif k[i] == 1:
-            s = 2.0 * np.sqrt(1.0 + a[0, 0] - a[1, 1] - a[2, 2])
-            q[i] = [(a[2, 1] - a[1, 2]) / s, 0.25 * s, (a[0, 1] + a[1, 0]) / s, (a[0, 2] + a[2, 0]) / s]
-        elif k[i] == 2:
-            s = 2.0 * np.sqrt(1.0 + a[1, 1] - a[0, 0] - a[2, 2])
-            q[i] = [(a[0, 2] - a[2, 0]) / s, (a[0, 1] + a[1, 0]) / s, 0.25 * s, (a[1, 2] + a[2, 1]) / s]
-        else:
-            s = 2.0 * np.sqrt(1.0 + a[2, 2] - a[0, 0] - a[1, 1])
-            q[i] = [(a[1, 0] - a[0, 1]) / s, (a[0, 2] + a[2, 0]) / s, (a[1, 2] + a[2, 1]) / s, 0.25 * s]
+    s = 2.0 * np.sqrt(np.maximum(cands[np.arange(len(r)), k], 1e-300))
+    a21, a12, a02, a20, a10, a01 = r[:, 2, 1], r[:, 1, 2], r[:, 0, 2], r[:, 2, 0], r[:, 1, 0], r[:, 0, 1]
+    rows = {
+        0: (0.25 * s, (a21 - a12) / s, (a02 - a20) / s, (a10 - a01) / s),
+        1: ((a21 - a12) / s, 0.25 * s, (a01 + a10) / s, (a02 + a20) / s),
+        2: ((a02 - a20) / s, (a01 + a10) / s, 0.25 * s, (a12 + a21) / s),
+        3: ((a10 - a01) / s, (a02 + a20) / s, (a12 + a21) / s, 0.25 * s),
+    }
+    q = np.zeros((len(r), 4))
+    for case, comps in rows.items():
+        sel = k == case
+        q[sel] = np.stack(comps, axis=1)[sel]
     q *= np.where(q[:, :1] < 0, -1.0, 1.0)
     return q / np.linalg.norm(q, axis=1, keepdims=True)
 

@@ -51,3 +51,7 @@ class BundleError(ValueError):
 
 class CommandError(ValueError):
     """A velocity command (TCP message or schedule entry) is malformed or out of bounds."""
+
+
+class ChannelError(ValueError):
+    """A CAN channel (or other device) named on the command line cannot be opened."""

@@ -1,0 +1,122 @@
+"""`design_fields(designs)`: batched MjModel fields for N designs, ready to vmap over an mjx.Model.
+
+Row i of every returned field, put into the nominal model, gives the model `build(designs[i])`
+compiles: `tests/mjcf_builder/test_fields.py` compares them field by field. Explicit fields come from
+`mjcf_builder.params.model_params` (the same function `build` uses); the derived constants that MuJoCo
+computes from positions and masses at qpos0 are recomputed per design with MuJoCo's own
+`mj_setConst`, so nothing is re-implemented and nothing drifts.
+
+Fields that differ between compiled designs but are *not* returned, and why:
+- `bvh_aabb`: bounding volumes of the compiler's mid-phase; MJX does not read them, and with
+  feet-only contacts against a plane C MuJoCo does not use them either.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import mujoco
+import numpy as np
+
+from geometry.design import Design
+from mjcf_builder import names
+from mjcf_builder.build import compile_model
+from mjcf_builder.params import ModelParams, check_payload, model_params
+
+# Set from model_params.
+EXPLICIT_FIELDS = (
+    "body_pos", "body_mass", "body_ipos", "body_iquat", "body_inertia", "geom_pos", "geom_size",
+    "geom_rbound", "geom_aabb", "site_pos", "eq_data", "tendon_stiffness", "tendon_lengthspring",
+    "qpos0", "qpos_spring", "key_qpos", "key_ctrl",
+)
+# Recomputed by mj_setConst from the explicit ones.
+DERIVED_FIELDS = (
+    "body_subtreemass", "body_invweight0", "dof_invweight0", "dof_M0", "dof_length", "tendon_length0",
+    "tendon_invweight0", "actuator_acc0", "actuator_length0", "cam_pos0", "cam_poscom0", "cam_mat0",
+    "light_pos0", "light_poscom0", "light_dir0",
+)
+# Read by the simulation step; the rest (keyframes, camera and light constants) serve viewers and resets.
+SIMULATION_FIELDS = tuple(f for f in EXPLICIT_FIELDS + DERIVED_FIELDS
+                          if not f.startswith(("key_", "cam_", "light_")))
+
+
+@functools.lru_cache(maxsize=4)
+def nominal_model(payload_kg: float = 0.0) -> mujoco.MjModel:
+    """The compiled nominal (d1n) model on its floor; every batch is expressed against it."""
+    return compile_model(Design.named("d1n"), payload_kg=payload_kg)
+
+
+def explicit_fields(m: mujoco.MjModel, p: ModelParams) -> dict[str, np.ndarray]:
+    """The explicit fields for every design of the params, as (N, ...) arrays over the model's."""
+    n = p.n
+    out = {f: np.repeat(getattr(m, f)[None], n, axis=0) for f in EXPLICIT_FIELDS}
+    body = lambda name: m.body(name).id  # noqa: E731
+    for name, inertial in p.inertial.items():
+        b = body(name)
+        out["body_mass"][:, b] = inertial.mass
+        out["body_ipos"][:, b] = inertial.ipos
+        out["body_iquat"][:, b] = inertial.iquat
+        out["body_inertia"][:, b] = inertial.inertia
+    for name, pos in p.body_pos.items():
+        out["body_pos"][:, body(name)] = pos
+    out["body_pos"][:, body(names.TORSO)] = np.stack([np.zeros(n), np.zeros(n), p.home_height], axis=1)
+    for name, pos in p.geom_pos.items():
+        out["geom_pos"][:, m.geom(name).id] = pos
+    for name, size in p.geom_size.items():
+        g = m.geom(name).id
+        radius, half = size[:, 0], size[:, 1]
+        out["geom_size"][:, g] = size
+        out["geom_rbound"][:, g] = half + radius  # capsule along z
+        out["geom_aabb"][:, g] = np.stack([np.zeros(n)] * 3 + [radius, radius, half + radius], axis=1)
+    for name, pos in p.site_pos.items():
+        out["site_pos"][:, m.site(name).id] = pos
+    for name, (a1, a2) in p.connect.items():
+        e = m.equality(name).id
+        out["eq_data"][:, e, 0:3], out["eq_data"][:, e, 3:6] = a1, a2
+    for name, (k, length) in p.spring.items():
+        t = m.tendon(name).id
+        out["tendon_stiffness"][:, t] = k
+        out["tendon_lengthspring"][:, t] = length
+    z = m.jnt_qposadr[m.joint("root").id] + 2
+    out["qpos0"][:, z] = out["qpos_spring"][:, z] = out["key_qpos"][:, 0, z] = p.home_height
+    for name, value in p.home_joint.items():
+        out["key_qpos"][:, 0, m.jnt_qposadr[m.joint(name).id]] = value
+    out["key_ctrl"][:, 0] = p.standing_motor + p.static_torque / m.actuator_gainprm[:, 0]
+    return out
+
+
+def design_fields(designs, *, payload_kg: float = 0.0) -> tuple[dict[str, np.ndarray], dict[str, int]]:
+    """Batched model fields for designs (N, 5) or a list of `Design`.
+
+    Returns (fields, in_axes): fields maps MjModel field names to arrays with a leading axis of N;
+    in_axes maps the same names to 0. With an mjx.Model `mx`:
+    `batched = mx.tree_replace({k: jnp.asarray(v) for k, v in fields.items()})` and
+    `jax.vmap(step, in_axes=(mx.tree_replace(dict.fromkeys(fields, 0)) with None elsewhere, ...))`;
+    `codesign.env.model_axes` does exactly that.
+    """
+    payload_kg = check_payload(payload_kg)
+    arr = np.array([d.as_vector() if isinstance(d, Design) else d for d in designs], dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[1] != 5:
+        raise ValueError(f"designs must have shape (N, 5), got {arr.shape}")
+    for row in arr:  # the same refusals as Design (ranges, NaN)
+        Design.from_vector(row.tolist())
+    p = model_params(arr, payload_kg=payload_kg)
+    m = _copy(nominal_model(payload_kg))
+    data = mujoco.MjData(m)
+    out = explicit_fields(m, p)
+    out |= {f: np.empty((len(arr),) + getattr(m, f).shape) for f in DERIVED_FIELDS}
+    targets = {f: getattr(m, f) for f in EXPLICIT_FIELDS + DERIVED_FIELDS}  # views into the model
+    for i in range(len(arr)):
+        for f in EXPLICIT_FIELDS:
+            targets[f][...] = out[f][i]
+        mujoco.mj_setConst(m, data)
+        for f in DERIVED_FIELDS:
+            out[f][i] = targets[f]
+    fields = EXPLICIT_FIELDS + DERIVED_FIELDS
+    return out, dict.fromkeys(fields, 0)
+
+
+def _copy(m: mujoco.MjModel) -> mujoco.MjModel:
+    import copy
+
+    return copy.deepcopy(m)

@@ -1,0 +1,349 @@
+"""The 50 Hz control loop.
+
+Each period: re-send the last command to every motor (the protocol is request/reply, so this is how
+fresh feedback is read), read the IMU (gravity, yaw rate) and the velocity command, build the
+observation with `robot.observation`, run the policy, set q_des = clip(standing + scale·action),
+τ_ff = spring feed-forward of the measured pose, and send the operation-control frames. Telemetry and
+the power board are sampled at 25 Hz. Any fault (see `robot.safety`) switches to damping in the same
+period. Frames go out on all four buses before replies are collected.
+
+Joint and motor coordinates: joint = sign·motor + offset (deploy.toml can.motor_sign/zero_offset).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import threading
+import time
+from typing import Callable, Sequence
+
+import numpy as np
+
+from robot import cybergear as cg
+from robot import observation as ob
+from robot import safety as sf
+from robot.clock import Clock
+from robot.commands import CommandSource, VelocityCommand
+from robot.deploy_config import DeployConfig
+from robot.driver import CyberGearBus
+from robot.errors import BusError, CommandLost, ImuError, MotorFault, MotorTimeout, PowerBoardError
+from robot.imu import OrientationSource
+from robot.power_board import PowerBoard
+from robot.spring import spring_feedforward
+from robot.telemetry import Telemetry
+
+log = logging.getLogger(__name__)
+LEG_NAMES = ob.LEGS
+
+
+@dataclasses.dataclass
+class Hardware:
+    """What the loop talks to (real or emulated)."""
+
+    legs: Sequence[CyberGearBus]
+    imu: OrientationSource
+    commands: CommandSource
+    power: PowerBoard | None = None
+    telemetry: Telemetry | None = None
+
+
+@dataclasses.dataclass
+class RunReport:
+    started: bool
+    ticks: int
+    duration_s: float
+    trips: list[sf.Trip]
+    loop_ms_p50: float
+    loop_ms_p99: float
+    loop_ms_max: float
+    overruns: int
+    energy_wh: float | None
+    commands_refused: int
+
+    def to_dict(self) -> dict[str, object]:
+        d = dataclasses.asdict(self)
+        d["trips"] = [t.to_dict() for t in self.trips]
+        return d
+
+
+class Runtime:
+    """The control loop.
+
+    Args:
+      config: the bundle's deploy.toml.
+      policy: callable (540,) observation -> (12,) action in [-1, 1].
+      hw: buses, IMU, command source, power board, telemetry.
+      clock: `RealClock` on the robot, `SimClock` against the emulator.
+    """
+
+    def __init__(self, config: DeployConfig, policy: Callable[[np.ndarray], np.ndarray], hw: Hardware,
+                 clock: Clock) -> None:
+        if len(hw.legs) != len(LEG_NAMES):
+            raise ValueError(f"the runtime needs {len(LEG_NAMES)} leg buses, got {len(hw.legs)}")
+        self.config, self.policy, self.hw, self.clock = config, policy, hw, clock
+        self.period = 1.0 / config.control.rate_hz
+        self.safety = sf.Safety(config.safety)
+        a, c = config.action, config.can
+        self.standing = np.array(a.standing_pose)
+        self.scale, self.lower, self.upper = np.array(a.scale), np.array(a.lower), np.array(a.upper)
+        self.kp, self.kd = np.array(config.control.kp), np.array(config.control.kd)
+        self.sign, self.offset = np.array(c.motor_sign), np.array(c.zero_offset)
+        self.design = np.array(config.design.vector)
+        self.q = np.zeros(ob.NUM_JOINTS)  # joint side
+        self.qd = np.zeros(ob.NUM_JOINTS)
+        self.tau = np.zeros(ob.NUM_JOINTS)
+        self.temperature = np.zeros(ob.NUM_JOINTS)
+        self.q_des = self.standing.copy()
+        self.tau_ff = np.zeros(ob.NUM_JOINTS)
+        self.action = np.zeros(ob.NUM_JOINTS)
+        self.history: np.ndarray | None = None
+        self.command = VelocityCommand()
+        self.gravity = np.array([0.0, 0.0, -1.0])
+        self.yaw_rate = 0.0
+        self.started = False
+        self.t_start: float | None = None
+        self.q_start = self.standing.copy()
+        self.ticks = 0
+        self.loop_ms: list[float] = []
+        self.overruns = 0
+        self._last_cmds: list[dict[int, cg.OperationCommand]] = [{} for _ in hw.legs]
+
+    # ----- coordinates ------------------------------------------------------------------------
+    def _joint(self, leg: int, k: int) -> int:
+        return 3 * leg + k
+
+    def _motor_command(self, i: int, q_des: float, kp: float, kd: float, tau: float) -> cg.OperationCommand:
+        s = self.sign[i]
+        return cg.OperationCommand(position=s * (q_des - self.offset[i]), velocity=0.0, kp=kp, kd=kd, torque=s * tau)
+
+    def _store_feedback(self, leg: int, fb: cg.Feedback) -> None:
+        k = self.hw.legs[leg].motor_ids.index(fb.motor_id)
+        i = self._joint(leg, k)
+        s = self.sign[i]
+        self.q[i] = s * fb.position + self.offset[i]
+        self.qd[i], self.tau[i], self.temperature[i] = s * fb.velocity, s * fb.torque, fb.temperature_c
+
+    # ----- start-up -------------------------------------------------------------------------
+    def start(self) -> bool:
+        """Check that every motor of the bundle answers, then clear faults and enable them.
+
+        Returns False (and trips `motor_mismatch`, no motor enabled) when a motor id does not answer.
+        """
+        now = self.clock.now()
+        missing = []
+        for leg, bus in enumerate(self.hw.legs):
+            try:
+                answers = bus.probe()
+            except BusError as exc:
+                self.safety.trip(now, sf.CAN_ERROR, str(exc))
+                return False
+            missing += [f"{LEG_NAMES[leg]} ({bus.name}) motor {m}" for m, ok in answers.items() if not ok]
+        if missing:
+            self.safety.trip(now, sf.MOTOR_MISMATCH, "bundle motor ids do not answer: " + ", ".join(missing))
+            self._damp(now)
+            return False
+        try:
+            for leg, bus in enumerate(self.hw.legs):
+                for m in bus.motor_ids:
+                    bus.stop(m, clear_faults=True)
+                    self._store_feedback(leg, bus.enable(m))
+        except (MotorFault, MotorTimeout, BusError) as exc:
+            self.safety.trip(now, sf.MOTOR_FAULT if isinstance(exc, MotorFault) else sf.MISSING_FEEDBACK
+                             if isinstance(exc, MotorTimeout) else sf.CAN_ERROR, f"enable: {exc}")
+            self._damp(now)
+            return False
+        self.q_start = self.q.copy()
+        for leg, bus in enumerate(self.hw.legs):  # hold the present pose until the first period
+            self._last_cmds[leg] = {m: self._motor_command(self._joint(leg, k), self.q[self._joint(leg, k)],
+                                                           float(self.kp[self._joint(leg, k)]),
+                                                           float(self.kd[self._joint(leg, k)]), 0.0)
+                                    for k, m in enumerate(bus.motor_ids)}
+        self.started, self.t_start = True, now
+        start = getattr(self.hw.commands, "start", None)
+        if callable(start):
+            start(now)
+        log.info("runtime started: %d motors enabled", sum(len(b.motor_ids) for b in self.hw.legs))
+        return True
+
+    # ----- bus rounds -------------------------------------------------------------------------
+    def _exchange(self, now: float, commands: list[dict[int, cg.OperationCommand]], check: bool = True) -> None:
+        """Send on every bus, then collect every reply; record faults unless `check` is False."""
+        sent = []
+        for leg, bus in enumerate(self.hw.legs):
+            try:
+                bus.send_commands(commands[leg])
+                sent.append(leg)
+            except BusError as exc:
+                if check:
+                    self.safety.trip(now, sf.CAN_ERROR, str(exc))
+        deadline = time.monotonic() + max((b.reply_timeout_s for b in self.hw.legs), default=0.0)
+        for leg in sent:
+            bus = self.hw.legs[leg]
+            where = f"{LEG_NAMES[leg]} ({bus.name})"
+            try:
+                result = bus.collect_feedback(commands[leg].keys(), deadline)
+            except BusError as exc:
+                if check:
+                    self.safety.trip(now, sf.CAN_ERROR, str(exc))
+                continue
+            for fb in result.feedback.values():
+                self._store_feedback(leg, fb)
+                if check:
+                    self.safety.check_feedback(now, where, fb)
+            if check:
+                for m in commands[leg]:
+                    self.safety.count_reply(now, where, leg, m, m in result.feedback)
+                for rep in result.fault_reports:
+                    self.safety.trip(now, sf.MOTOR_FAULT, f"{where} fault report from {rep.source}/{rep.dest}: "
+                                     f"{', '.join(rep.names()) or hex(rep.fault_word)}")
+
+    def _damp(self, now: float) -> None:
+        """Damping commands to every motor; errors are logged, never raised."""
+        kd = self.config.control.damping_kd
+        cmds = [{m: sf.damping_command(kd, self.sign[self._joint(leg, k)]
+                                       * (self.q[self._joint(leg, k)] - self.offset[self._joint(leg, k)]))
+                 for k, m in enumerate(bus.motor_ids)} for leg, bus in enumerate(self.hw.legs)]
+        self._exchange(now, cmds, check=False)
+        self._last_cmds = cmds
+
+    # ----- one period ---------------------------------------------------------------------
+    def _sense(self, now: float) -> None:
+        try:
+            sample = self.hw.imu.read(now)
+            quat, gyro = np.asarray(sample.quat_wxyz, float), np.asarray(sample.gyro, float)
+            if not (np.all(np.isfinite(quat)) and np.all(np.isfinite(gyro))) or np.linalg.norm(quat) < 0.5:
+                raise ImuError(f"IMU returned non-finite or degenerate data {quat}, {gyro}")
+            self.gravity, self.yaw_rate = ob.gravity_in_body(np, quat), float(gyro[2])
+        except ImuError as exc:
+            self.safety.trip(now, sf.IMU_LOST, str(exc))
+        try:
+            self.command = self.hw.commands.current(now)
+        except CommandLost as exc:
+            self.safety.trip(now, sf.COMMAND_LOST, str(exc))
+
+    def _decide(self, now: float) -> None:
+        step = ob.step_observation(np, self.design, np.array(self.command.as_tuple()), self.gravity, self.yaw_rate,
+                                   self.q, self.standing, self.action)
+        self.history = (ob.fill_history(np, step, self.config.observation.history) if self.history is None
+                        else ob.push_history(np, self.history, step))
+        elapsed = now - (self.t_start or now)
+        ramp = self.config.control.stand_up_s
+        if elapsed < ramp:
+            alpha = elapsed / ramp
+            self.q_des = np.clip((1 - alpha) * self.q_start + alpha * self.standing, self.lower, self.upper)
+        else:
+            action = np.asarray(self.policy(ob.flat(self.history)), dtype=float)
+            if action.shape != (ob.NUM_JOINTS,) or not np.all(np.isfinite(action)):
+                self.safety.trip(now, sf.POLICY_OUTPUT, f"policy output {action!r} is not 12 finite numbers")
+                return
+            self.action = action
+            self.q_des = np.clip(self.standing + self.scale * action, self.lower, self.upper)
+        s = self.config.spring
+        ff = spring_feedforward(np, self.q, self.design[3], self.design[4], s.gain, s.c_s)
+        lim = self.config.control.torque_limit
+        self.tau_ff = np.clip(ff, -lim, lim)
+
+    def _commands(self) -> list[dict[int, cg.OperationCommand]]:
+        return [{m: self._motor_command(i, self.q_des[i], self.kp[i], self.kd[i], self.tau_ff[i])
+                 for k, m in enumerate(bus.motor_ids) for i in [self._joint(leg, k)]}
+                for leg, bus in enumerate(self.hw.legs)]
+
+    def tick(self) -> None:
+        """One control period."""
+        now = self.clock.now()
+        wall = time.perf_counter()
+        if not self.safety.tripped:
+            self._exchange(now, self._last_cmds)  # fresh feedback
+        if not self.safety.tripped:
+            self._sense(now)
+        if not self.safety.tripped:
+            self._decide(now)
+        if not self.safety.tripped:
+            cmds = self._commands()
+            self._exchange(now, cmds)
+            self._last_cmds = cmds
+        if self.safety.tripped:
+            self._damp(now)
+        self.ticks += 1
+        self.loop_ms.append((time.perf_counter() - wall) * 1e3)
+        self._record(now)
+
+    def _record(self, now: float) -> None:
+        tel = self.hw.telemetry
+        if tel is None or not tel.wants_sample(now):
+            return
+        power = None
+        if self.hw.power is not None:
+            try:
+                power = self.hw.power.read()
+            except PowerBoardError as exc:
+                log.warning("power board: %s", exc)
+        reason = self.safety.reason
+        tel.offer(now, {
+            "t": round(now, 4), "state": "damping" if self.safety.tripped else "running",
+            "reason": None if reason is None else f"{reason.kind}: {reason.detail}",
+            "cmd": list(self.command.as_tuple()), "q": self.q.round(4).tolist(), "qd": self.qd.round(3).tolist(),
+            "tau": self.tau.round(3).tolist(), "q_des": self.q_des.round(4).tolist(),
+            "tau_ff": self.tau_ff.round(3).tolist(), "temp": self.temperature.round(1).tolist(),
+            "gravity": self.gravity.round(4).tolist(), "yaw_rate": round(self.yaw_rate, 4),
+            "energy_wh": None if self.hw.power is None else round(self.hw.power.energy.total_wh, 6),
+            "voltage": None if power is None else power.voltage_v, "current": None if power is None else power.current_a,
+            "loop_ms": round(self.loop_ms[-1], 3) if self.loop_ms else None,
+        })
+
+    # ----- the loop -------------------------------------------------------------------------
+    def run(self, duration_s: float | None = None, stop: threading.Event | None = None,
+            stop_after_trip_s: float | None = None, shutdown: bool = True) -> RunReport:
+        """Start (unless started) and run until `duration_s`, a finished schedule, `stop`, or
+        `stop_after_trip_s` of damping; then (if `shutdown`) damp and stop the motors."""
+        if not self.started and not self.safety.tripped and not self.start():
+            return self.report(0.0)
+        t0 = next_t = self.clock.now()
+        try:
+            while True:
+                self.clock.sleep_until(next_t)
+                now = self.clock.now()
+                if (duration_s is not None and now - t0 >= duration_s - 1e-9) or (stop is not None and stop.is_set()):
+                    break
+                if not self.safety.tripped and self.hw.commands.finished(now):
+                    break
+                reason = self.safety.reason
+                if reason is not None and stop_after_trip_s is not None and now - reason.time >= stop_after_trip_s:
+                    break
+                self.tick()
+                next_t += self.period
+                if not self.clock.simulated and self.clock.now() > next_t:
+                    self.overruns += 1
+                    next_t = self.clock.now()
+        finally:
+            duration = self.clock.now() - t0
+            if shutdown:
+                self.shutdown()
+        return self.report(duration)
+
+    def shutdown(self, damp_s: float = 1.0) -> None:
+        """Damp for `damp_s` (the robot sits down slowly), stop every motor (type 4), flush telemetry.
+        Errors are logged, never raised."""
+        t_end = self.clock.now() + damp_s
+        while self.started and self.clock.now() < t_end - 1e-9:
+            self._damp(self.clock.now())
+            self.clock.sleep_until(self.clock.now() + self.period)
+        for bus in self.hw.legs:
+            for m in bus.motor_ids:
+                try:
+                    bus.stop(m)
+                except (MotorTimeout, MotorFault, BusError) as exc:
+                    log.warning("stop %s motor %d: %s", bus.name, m, exc)
+        if self.hw.telemetry is not None:
+            self.hw.telemetry.flush()
+
+    def report(self, duration_s: float) -> RunReport:
+        ms = np.array(self.loop_ms) if self.loop_ms else np.zeros(1)
+        return RunReport(
+            started=self.started, ticks=self.ticks, duration_s=duration_s, trips=list(self.safety.trips),
+            loop_ms_p50=float(np.percentile(ms, 50)), loop_ms_p99=float(np.percentile(ms, 99)),
+            loop_ms_max=float(ms.max()), overruns=self.overruns,
+            energy_wh=None if self.hw.power is None else self.hw.power.energy.total_wh,
+            commands_refused=int(getattr(self.hw.commands, "refused", 0)),
+        )

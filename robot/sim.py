@@ -1,0 +1,161 @@
+"""The real runtime against emulated hardware: emulated motors (virtual CAN), IMU and power board on a
+plant, all in simulated time. `simulate` is what `dogger robot sim` runs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import logging
+import os
+from typing import Any, Callable
+
+import can
+
+from robot.bundle import Bundle, OnnxPolicy
+from robot.clock import SimClock
+from robot.commands import CommandSource
+from robot.deploy_config import DeployConfig
+from robot.driver import CyberGearBus
+from robot.emulator import EmulatedRobot
+from robot.energy import cost_of_transport
+from robot.imu import EmulatedImu
+from robot.plant import Plant
+from robot.power_board import EmulatedPowerBoard, PowerBoard
+from robot.runtime import LEG_NAMES, Hardware, RunReport, Runtime
+from robot.telemetry import Telemetry
+
+log = logging.getLogger(__name__)
+_COUNTER = itertools.count()
+
+
+class PlantPower:
+    """Total electrical power over the last advance: ΔE_mech/dt of the plant + P_system."""
+
+    def __init__(self, plant: Plant, system_power_w: float) -> None:
+        self.plant, self.system_power_w = plant, system_power_w
+        self._last_j = plant.metrics().mech_energy_j
+        self.watts = system_power_w
+
+    def update(self, dt: float) -> None:
+        e = self.plant.metrics().mech_energy_j
+        self.watts = (e - self._last_j) / dt + self.system_power_w if dt > 0 else self.system_power_w
+        self._last_j = e
+
+
+@dataclasses.dataclass
+class EmulatedSetup:
+    """Everything a simulated run needs; `close()` stops the threads and buses."""
+
+    clock: SimClock
+    plant: Plant
+    emulator: EmulatedRobot
+    imu: EmulatedImu
+    board: EmulatedPowerBoard | None
+    hardware: Hardware
+    _buses: list[can.BusABC]
+
+    def close(self) -> None:
+        commands = self.hardware.commands
+        if hasattr(commands, "close"):
+            commands.close()
+        if self.hardware.telemetry is not None:
+            self.hardware.telemetry.close()
+        self.emulator.stop()
+        if self.board is not None:
+            self.board.stop()
+        for bus in self._buses:
+            bus.shutdown()
+
+
+def build_emulated(config: DeployConfig, plant: Plant, commands: CommandSource | Callable[[SimClock], CommandSource],
+                   *, telemetry: Telemetry | None = None, power_board: bool = True,
+                   emulated_motor_ids: Any = None) -> EmulatedSetup:
+    """Wire the runtime's hardware to emulators on fresh virtual channels.
+
+    Args:
+      config: the bundle's deploy.toml.
+      plant: the physics.
+      commands: a command source, or a factory taking the clock (for TCP sources).
+      telemetry: where samples go (None: none).
+      power_board: emulate the power board too.
+      emulated_motor_ids: the ids the emulated motors really have (default: the bundle's), to test a
+        bundle that does not match the robot.
+    """
+    prefix = f"dogger-sim-{os.getpid()}-{next(_COUNTER)}"
+    channels = [f"{prefix}-{ch}" for ch in config.can.channels]
+    clock = SimClock()
+    emulator = EmulatedRobot(plant, channels, emulated_motor_ids or config.can.motor_ids, host_id=config.can.host_id,
+                             ranges=config.ranges, signs=config.can.motor_sign, offsets=config.can.zero_offset)
+    emulator.start()
+    clock.add_listener(emulator.advance)
+    buses: list[can.BusABC] = []
+    legs = []
+    for leg, ch in enumerate(channels):
+        bus = can.Bus(interface="virtual", channel=ch, receive_own_messages=False)
+        buses.append(bus)
+        legs.append(CyberGearBus(bus, config.can.motor_ids[leg], host_id=config.can.host_id, ranges=config.ranges,
+                                 reply_timeout_s=config.can.reply_timeout_s, name=f"{LEG_NAMES[leg]}:{config.can.channels[leg]}"))
+    board, reader = None, None
+    if power_board:
+        power = PlantPower(plant, config.energy.system_power_w)
+        board = EmulatedPowerBoard(f"{prefix}-power", lambda: power.watts, board_id=config.power_board.board_id)
+        clock.add_listener(power.update)
+        clock.add_listener(board.advance)
+        board.start()
+        pbus = can.Bus(interface="virtual", channel=f"{prefix}-power", receive_own_messages=False)
+        buses.append(pbus)
+        reader = PowerBoard(pbus, config.power_board.board_id, config.power_board.host_id, timeout_s=0.02)
+    imu = EmulatedImu(plant.imu)
+    source = commands(clock) if callable(commands) and not hasattr(commands, "current") else commands
+    hw = Hardware(legs=legs, imu=imu, commands=source, power=reader, telemetry=telemetry)  # type: ignore[arg-type]
+    return EmulatedSetup(clock, plant, emulator, imu, board, hw, buses)
+
+
+@dataclasses.dataclass
+class SimReport:
+    """What `dogger robot sim` prints."""
+
+    seconds: float
+    distance_m: float
+    energy_wh: float | None  # from the emulated power board, as measured on the robot
+    energy_model_wh: float  # Eq. 2-4 integrated in the physics
+    mech_energy_wh: float
+    cot_j_per_m: float
+    cot_mech_j_per_m: float
+    base_height_m: float
+    run: RunReport
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["run"] = self.run.to_dict()
+        return d
+
+
+def simulate(bundle: Bundle, commands: CommandSource, seconds: float | None = None, *,
+             telemetry: Telemetry | None = None, plant: Plant | None = None) -> SimReport:
+    """Run the bundle's policy in the real runtime against the MuJoCo model of its design."""
+    config = bundle.config
+    if plant is None:
+        from robot.mujoco_plant import MujocoPlant
+
+        m = config.model
+        plant = MujocoPlant(bundle.model_path, m.actuators, imu_quat_sensor=m.imu_quat_sensor,
+                            imu_gyro_sensor=m.imu_gyro_sensor, torso_body=m.torso_body, power=config.power_model)
+    setup = build_emulated(config, plant, commands, telemetry=telemetry)
+    try:
+        runtime = Runtime(config, OnnxPolicy(bundle.policy_path), setup.hardware, setup.clock)
+        report = runtime.run(seconds, stop_after_trip_s=0.5, shutdown=False)
+        metrics = plant.metrics()
+        runtime.shutdown(damp_s=0.0)
+    finally:
+        setup.close()
+    mech_j = metrics.mech_energy_j
+    total_j = mech_j + config.energy.system_power_w * metrics.time_s
+    return SimReport(
+        seconds=metrics.time_s, distance_m=metrics.distance_m,
+        energy_wh=report.energy_wh, energy_model_wh=total_j / 3600.0, mech_energy_wh=mech_j / 3600.0,
+        cot_j_per_m=cost_of_transport(total_j, metrics.distance_m),
+        cot_mech_j_per_m=cost_of_transport(mech_j, metrics.distance_m),
+        base_height_m=metrics.base_height_m, run=report,
+    )
