@@ -256,3 +256,16 @@ def _build(kind: str, value: float, spec: RobotSpec, settings: PrintSettings) ->
     if kind == "foot_pad":
         return _revolved(pad_outline(spec), settings, kind)
     raise SolidError(f"unknown part kind {kind!r}")
+
+
+def profile_of(kind: str, value: float, spec: RobotSpec) -> Profile | None:
+    """The planar profile of an extruded part (None for the revolved wheel and pad)."""
+    planar = {"thigh": thigh_profile, "shank": shank_profile, "foot": foot_profile,
+              "wire_clamp": clamp_profile}
+    if kind in planar:
+        return planar[kind](value, spec)
+    if kind in ("parallel_bar", "knee_rod"):
+        return link_profile(kind, value, spec)
+    if kind == "knee_crank":
+        return crank_profile(spec)
+    return None

@@ -1,25 +1,58 @@
-"""Floor, light and camera around the robot: what `scene*.xml` adds to `dogger.xml`."""
+"""Floor, light and camera around the robot: what `scene*.xml` adds to `dogger.xml`.
+
+The same values build the in-memory scene (`add_scene`, used by the trainer and tests) and the
+`scene.xml` file that includes `dogger.xml` (`scene_xml`), so the two cannot drift apart.
+"""
 
 from __future__ import annotations
+
+import xml.etree.ElementTree as ET
 
 import mujoco
 
 from mjcf_builder import names
 
+CHECKER = {"rgb1": (0.82, 0.84, 0.86), "rgb2": (0.7, 0.72, 0.75), "size": 512, "repeat": (8, 8)}
+FLOOR_FRICTION = (1.0, 0.02, 0.01)
+SUN = {"pos": (0.0, 0.0, 3.0), "dir": (0.0, 0.0, -1.0)}
+CAMERA = {"pos": (0.0, -1.1, 0.6), "xyaxes": (1, 0, 0, 0, 0.3, 1)}
+
 
 def add_scene(spec: mujoco.MjSpec, *, friction: float = 1.0) -> mujoco.MjSpec:
     """Add a checker floor that only the feet touch, a light and a tracking camera, in place."""
     tex = spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
-                           builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, width=512, height=512,
-                           rgb1=[0.82, 0.84, 0.86], rgb2=[0.7, 0.72, 0.75])
-    mat = spec.add_material(name="grid", texrepeat=[8, 8], reflectance=0.1)
+                           builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, width=CHECKER["size"],
+                           height=CHECKER["size"], rgb1=list(CHECKER["rgb1"]), rgb2=list(CHECKER["rgb2"]))
+    mat = spec.add_material(name="grid", texrepeat=list(CHECKER["repeat"]), reflectance=0.1)
     mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = tex.name
     spec.worldbody.add_geom(name=names.FLOOR, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05],
                             material="grid", contype=0, conaffinity=1, condim=3,
-                            friction=[friction, 0.02, 0.01])
-    spec.worldbody.add_light(name="sun", pos=[0, 0, 3], dir=[0, 0, -1],
+                            friction=[friction, *FLOOR_FRICTION[1:]])
+    spec.worldbody.add_light(name="sun", pos=list(SUN["pos"]), dir=list(SUN["dir"]),
                              type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
-    torso = spec.body(names.TORSO)
-    torso.add_camera(name="track", pos=[0.0, -1.1, 0.35], xyaxes=[1, 0, 0, 0, 0.3, 1],
-                     mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM)
+    spec.worldbody.add_camera(name="track", pos=list(CAMERA["pos"]), xyaxes=list(CAMERA["xyaxes"]),
+                              mode=mujoco.mjtCamLight.mjCAMLIGHT_TARGETBODYCOM, targetbody=names.TORSO)
     return spec
+
+
+def _fmt(values) -> str:
+    return " ".join(f"{v:g}" for v in values)
+
+
+def scene_xml(robot_file: str, model_name: str = "dogger scene") -> str:
+    """A scene file that includes `robot_file` and adds the same floor, light and camera."""
+    root = ET.Element("mujoco", model=model_name)
+    ET.SubElement(root, "include", file=robot_file)
+    asset = ET.SubElement(root, "asset")
+    ET.SubElement(asset, "texture", name="grid", type="2d", builtin="checker", width=str(CHECKER["size"]),
+                  height=str(CHECKER["size"]), rgb1=_fmt(CHECKER["rgb1"]), rgb2=_fmt(CHECKER["rgb2"]))
+    ET.SubElement(asset, "material", name="grid", texture="grid", texrepeat=_fmt(CHECKER["repeat"]),
+                  reflectance="0.1")
+    world = ET.SubElement(root, "worldbody")
+    ET.SubElement(world, "geom", name=names.FLOOR, type="plane", size="0 0 0.05", material="grid",
+                  contype="0", conaffinity="1", condim="3", friction=_fmt(FLOOR_FRICTION))
+    ET.SubElement(world, "light", name="sun", pos=_fmt(SUN["pos"]), dir=_fmt(SUN["dir"]), type="directional")
+    ET.SubElement(world, "camera", name="track", pos=_fmt(CAMERA["pos"]), xyaxes=_fmt(CAMERA["xyaxes"]),
+                  mode="targetbodycom", target=names.TORSO)
+    ET.indent(root, space="  ")
+    return ET.tostring(root, encoding="unicode") + "\n"
