@@ -120,3 +120,18 @@ def _copy(m: mujoco.MjModel) -> mujoco.MjModel:
     import copy
 
     return copy.deepcopy(m)
+
+
+def mjx_batched(mx, fields: dict[str, np.ndarray]):
+    """An mjx.Model whose design fields carry a leading batch axis, and its vmap in_axes.
+
+    Fields the MJX model does not have, or holds as static numpy metadata (keyframes, qpos0), are
+    skipped: the simulation step does not read them, and the trainer builds its initial states itself.
+    """
+    import jax
+    import jax.numpy as jnp
+
+    present = {k: v for k, v in fields.items() if isinstance(getattr(mx, k, None), jax.Array)}
+    batched = mx.tree_replace({k: jnp.asarray(v, dtype=getattr(mx, k).dtype) for k, v in present.items()})
+    in_axes = jax.tree_util.tree_map(lambda _: None, mx).tree_replace(dict.fromkeys(present, 0))
+    return batched, in_axes
