@@ -14,8 +14,11 @@ $(STAMP): pyproject.toml requirements.lock
 	$(PY) -m pip install -q --disable-pip-version-check -c requirements.lock -e '.[all,dev]'
 	touch $(STAMP)
 
+# Until the co-design study lands (issue 7) the demo runs the stages that exist, end to end on
+# the CPU: print files and the MuJoCo model of the task-1 design d1* (Tab. XII).
 demo: install
-	$(VENV)/bin/dogger demo --out runs/demo
+	$(VENV)/bin/dogger export --design d1star --out runs/demo/d1star/print --force
+	$(VENV)/bin/dogger mjcf --design d1star --out runs/demo/d1star/mjcf --force
 
 test: install
 	$(PY) -m pytest -q
