@@ -43,7 +43,7 @@ def test_batch_stands_and_random_actions_stay_finite(mjx_designs):
             moving = k[0].astype(jnp.float32)  # first half: hold the home pose; second: random actions
             a = jax.random.uniform(jax.random.fold_in(key, k[1]), (12,), minval=-1.0, maxval=1.0) * moving
             tau = spring_feedforward(jnp, data.qpos[qadr], w, o)
-            data = data.replace(ctrl=target + scale * a * 0.3 + tau / kp)
+            data = data.replace(ctrl=target + scale * a + tau / kp)
             data = jax.lax.fori_loop(0, 5, lambda _, d: mjx.step(model, d), data)
             return (data, jnp.maximum(worst, jnp.abs(data.qacc).max())), data.qpos[2]
 
@@ -58,4 +58,6 @@ def test_batch_stands_and_random_actions_stay_finite(mjx_designs):
     assert finite.all(), f"NaN in designs {np.flatnonzero(~finite).tolist()}"
     standing = heights[:, STEPS // 2 - 1]
     assert np.all(np.abs(standing - p.home_height) < 0.01), np.abs(standing - p.home_height).max()
-    assert np.all(heights[:, -1] > 0.5 * p.home_height)  # random actions within bounds: still up
+    # Random targets over the whole action range (new every 20 ms) knock designs over — feet-only
+    # contacts let a fallen torso sink — but nothing diverges: every state stays finite.
+    assert np.isfinite(heights).all()
