@@ -2,7 +2,8 @@
 
 The policy graph (onnx.helper, opset 17, IR 8 so TensorRT 8.6 on a Jetson takes it)::
 
-    obs [N, 540] ─ Sub(mean) ─ Div(std) ─ Clip(-5, 5) ─ (Gemm ─ x·Sigmoid(x))* ─ Gemm ─ [:, :12] ─ Tanh ─ action [N, 12]
+    obs [N, 540] ─ Sub(mean) ─ Div(std) ─ Clip(-5, 5) ─ (Gemm ─ x·Sigmoid(x))*
+                 ─ Gemm ─ [:, :12] ─ Tanh ─ action [N, 12]
 
 `policy_arrays` is the trainer's export: ``{"obs_mean": (540,), "obs_std": (540,), "layers": [{"w": (in, out),
 "b": (out,)}, ...], "activation": "silu"}``; the last layer is 24 wide (12 action means, 12 scales) and only
@@ -39,18 +40,21 @@ IR_VERSION = 8
 ACTIVATIONS = ("silu", "swish")
 
 
-def check_policy_arrays(policy_arrays: Mapping[str, Any], input_size: int = DEFAULT_LAYOUT.size) -> list[tuple[np.ndarray, np.ndarray]]:
+def check_policy_arrays(policy_arrays: Mapping[str, Any],
+                        input_size: int = DEFAULT_LAYOUT.size) -> list[tuple[np.ndarray, np.ndarray]]:
     """Validate the trainer's arrays; returns the layers as float32 (w, b). BundleError on any mismatch."""
     keys = {"obs_mean", "obs_std", "layers", "activation"}
     missing, unknown = sorted(keys - set(policy_arrays)), sorted(set(policy_arrays) - keys)
     if missing or unknown:
         raise BundleError(f"policy arrays: missing {missing}, unknown {unknown}; keys: {sorted(keys)}")
     if str(policy_arrays["activation"]).lower() not in ACTIVATIONS:
-        raise BundleError(f"policy arrays: activation {policy_arrays['activation']!r} not supported; use 'silu'")
+        raise BundleError(
+            f"policy arrays: activation {policy_arrays['activation']!r} not supported; use 'silu'")
     for name in ("obs_mean", "obs_std"):
         a = np.asarray(policy_arrays[name])
         if a.shape != (input_size,) or not np.all(np.isfinite(a)):
-            raise BundleError(f"policy arrays: {name} must be {input_size} finite numbers, got shape {a.shape}")
+            raise BundleError(
+                f"policy arrays: {name} must be {input_size} finite numbers, got shape {a.shape}")
     if np.any(np.asarray(policy_arrays["obs_std"]) <= 0):
         raise BundleError("policy arrays: obs_std must be positive")
     layers = policy_arrays["layers"]
@@ -62,13 +66,15 @@ def check_policy_arrays(policy_arrays: Mapping[str, Any], input_size: int = DEFA
             raise BundleError(f"policy arrays: layers[{i}] must have exactly keys 'w' and 'b'")
         w, b = np.asarray(layer["w"], np.float32), np.asarray(layer["b"], np.float32)
         if w.ndim != 2 or w.shape[0] != width or b.shape != (w.shape[1],):
-            raise BundleError(f"policy arrays: layers[{i}] w {w.shape} / b {b.shape} do not follow width {width}")
+            raise BundleError(
+                f"policy arrays: layers[{i}] w {w.shape} / b {b.shape} do not follow width {width}")
         if not (np.all(np.isfinite(w)) and np.all(np.isfinite(b))):
             raise BundleError(f"policy arrays: layers[{i}] holds non-finite values")
         out.append((w, b))
         width = w.shape[1]
     if width != 2 * NUM_JOINTS:
-        raise BundleError(f"policy arrays: last layer must be {2 * NUM_JOINTS} wide (means, scales), got {width}")
+        raise BundleError(
+            f"policy arrays: last layer must be {2 * NUM_JOINTS} wide (means, scales), got {width}")
     return out
 
 
@@ -139,7 +145,8 @@ def deploy_config(design_vector: Any, deploy_params: Mapping[str, Any]) -> Deplo
     plus the design and this runtime's observation layout; validated."""
     reserved = {"design", "observation", "format"} & set(deploy_params)
     if reserved:
-        raise BundleError(f"deploy_params must not set {sorted(reserved)}; they come from the design and layout")
+        raise BundleError(
+            f"deploy_params must not set {sorted(reserved)}; they come from the design and layout")
     vector = [float(v) for v in np.asarray(design_vector, dtype=np.float64).reshape(-1)]
     data = {"format": BUNDLE_FORMAT, "design": {"vector": vector}, "observation": DEFAULT_LAYOUT.to_dict()}
     data.update({k: dict(v) for k, v in deploy_params.items()})
@@ -177,7 +184,8 @@ def _model_file(mjcf_dir: Path, deploy_params: Mapping[str, Any]) -> str:
         return f"{rb.MODEL_DIR}/scene.xml"
     xmls = sorted(mjcf_dir.glob("*.xml"))
     if len(xmls) != 1:
-        raise BundleError(f"{mjcf_dir}: no scene.xml and {len(xmls)} .xml files; set deploy_params['model']['file']")
+        raise BundleError(
+            f"{mjcf_dir}: no scene.xml and {len(xmls)} .xml files; set deploy_params['model']['file']")
     return f"{rb.MODEL_DIR}/{xmls[0].name}"
 
 
@@ -205,18 +213,15 @@ def write_bundle(policy_arrays: Mapping[str, Any], design_vector: Any, deploy_pa
     params.setdefault("model", {})["file"] = _model_file(mjcf, deploy_params)
     config = deploy_config(design_vector, params)
     onnx_bytes = build_onnx(policy_arrays)
-    import tomli_w
-
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
     try:
         shutil.copytree(mjcf, tmp / rb.MODEL_DIR)
         (tmp / rb.POLICY_FILE).write_bytes(onnx_bytes)
-        (tmp / rb.DEPLOY_FILE).write_text("# Dogger policy bundle settings (docs/robot.md)\n"
-                                          + tomli_w.dumps(config.to_dict()))
+        (tmp / rb.DEPLOY_FILE).write_text(config.to_toml())
         write_manifest(tmp, config)
         rb.load_bundle(tmp)
-        _replace_dir(tmp, out)
+        replace_dir(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
@@ -224,7 +229,7 @@ def write_bundle(policy_arrays: Mapping[str, Any], design_vector: Any, deploy_pa
     return out
 
 
-def _replace_dir(src: Path, dst: Path) -> None:
+def replace_dir(src: Path, dst: Path) -> None:
     """Rename `src` to `dst`; an existing `dst` is moved aside first and removed after."""
     if not dst.exists():
         os.rename(src, dst)
@@ -262,6 +267,8 @@ def deploy_params_from_spec(design: Any, spec: Any = None) -> dict[str, Any]:
         "control": {"kp": [float(v) for v in act["kp"]] * 4, "kd": [float(v) for v in act["kd"]] * 4,
                     "torque_limit": float(act["peak_torque"])},
         "spring": {"c_s": float(spec.spring_stiffness)},
-        "energy": {"resistance_ohm": float(act["winding_resistance"]), "torque_constant": float(act["torque_constant"]),
-                   "velocity_constant": float(act["velocity_constant"]), "system_power_w": float(spec.system_power)},
+        "energy": {"resistance_ohm": float(act["winding_resistance"]),
+                   "torque_constant": float(act["torque_constant"]),
+                   "velocity_constant": float(act["velocity_constant"]),
+                   "system_power_w": float(spec.system_power)},
     }

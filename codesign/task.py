@@ -217,6 +217,7 @@ def _line_index(text: str) -> dict[tuple, int]:
             parts = tuple(p.strip().strip('"') for p in header.group(2).split("."))
             if header.group(1) == "[[":
                 counts[parts] = counts.get(parts, -1) + 1
+                index.setdefault(parts, no)
                 section = parts + (counts[parts],)
             else:
                 section = parts

@@ -84,7 +84,8 @@ def verify_checksums(root: Path, manifest: dict[str, Any]) -> None:
             raise BundleError(f"{path}: listed in the manifest but missing")
         actual = sha256_file(path)
         if actual != digest:
-            raise BundleError(f"{path}: checksum mismatch (manifest {str(digest)[:12]}…, file {actual[:12]}…)")
+            raise BundleError(
+                f"{path}: checksum mismatch (manifest {str(digest)[:12]}…, file {actual[:12]}…)")
     extra = sorted(set(bundle_files(root)) - set(listed))
     if extra:
         raise BundleError(f"{root}: file(s) not in the manifest: {', '.join(extra)}")
@@ -109,12 +110,14 @@ def check_onnx(path: Path, input_size: int, output_size: int = NUM_JOINTS) -> No
         raise BundleError(f"{path}: first output must be {OUTPUT_NAME!r}, has {[o.name for o in outputs]}")
     shape_in, shape_out = inputs[0].shape, outputs[0].shape
     if len(shape_in) != 2 or _static_dim(shape_in[1]) != input_size:
-        raise BundleError(f"{path}: input shape {shape_in} must be [N, {input_size}] (the observation layout)")
+        raise BundleError(
+            f"{path}: input shape {shape_in} must be [N, {input_size}] (the observation layout)")
     if len(shape_out) != 2 or _static_dim(shape_out[1]) not in (None, output_size):
         raise BundleError(f"{path}: output shape {shape_out} must be [N, {output_size}]")
     result = session.run([OUTPUT_NAME], {INPUT_NAME: np.zeros((1, input_size), np.float32)})[0]
     if result.shape != (1, output_size):
-        raise BundleError(f"{path}: output has shape {result.shape} for one observation, expected (1, {output_size})")
+        raise BundleError(
+            f"{path}: output has shape {result.shape} for one observation, expected (1, {output_size})")
     if not np.all(np.isfinite(result)):
         raise BundleError(f"{path}: output is not finite for a zero observation")
 

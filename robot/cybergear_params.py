@@ -184,7 +184,8 @@ class FaultReport:
 
 def encode_fault_report(source: int, dest: int, fault_word: int, warning_word: int = 0) -> Frame:
     """Type 21: B0-3 fault word LE, B4-7 warning word LE."""
-    return Frame(make_id(CommType.FAULT_REPORT, source & 0xFF, dest), struct.pack("<II", fault_word, warning_word))
+    data = struct.pack("<II", fault_word, warning_word)
+    return Frame(make_id(CommType.FAULT_REPORT, source & 0xFF, dest), data)
 
 
 def decode_fault_report(frame: Frame) -> FaultReport:

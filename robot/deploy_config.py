@@ -8,6 +8,7 @@ default may be left out; `DeployConfig.to_dict` always writes all of them. docs/
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import tomllib
 from typing import Any, Mapping
@@ -46,9 +47,9 @@ class ActionTable:
 
 @dataclasses.dataclass(frozen=True)
 class ControlTable:
-    rate_hz: float = _key("float", 50.0)
     kp: tuple[float, ...] = _key("floats", n=N)  # N·m/rad
     kd: tuple[float, ...] = _key("floats", n=N)  # N·m·s/rad
+    rate_hz: float = _key("float", 50.0)
     damping_kd: float = _key("float", 1.0)  # Kd of the safe (damping) state, Kp = 0
     torque_limit: float = _key("float", 12.0)  # |τ_ff| clip, N·m
     stand_up_s: float = _key("float", 2.0)  # ramp from the measured pose to standing before the policy
@@ -180,10 +181,11 @@ def _value(kind: str, n: int | None, v: Any, where: str) -> Any:
             raise BundleError(f"{where} must hold strings, got {v!r}")
         return tuple(v)
     if kind == "ids":
-        if len(v) != 4 or not all(isinstance(r, (list, tuple)) and len(r) == 3 and all(map(_is_int, r)) for r in v):
+        rows_ok = all(isinstance(r, (list, tuple)) and len(r) == 3 and all(map(_is_int, r)) for r in v)
+        if len(v) != 4 or not rows_ok:
             raise BundleError(f"{where} must be 4 lists (FL, FR, RL, RR) of 3 integer motor ids, got {v!r}")
         return tuple(tuple(r) for r in v)
-    raise AssertionError(kind)  # unreachable: kinds are fixed above
+    raise ValueError(f"unknown key kind {kind!r}")
 
 
 def _table(cls: type, data: Any, name: str) -> Any:
@@ -192,7 +194,8 @@ def _table(cls: type, data: Any, name: str) -> Any:
     fields = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - set(fields))
     if unknown:
-        raise BundleError(f"deploy.toml: unknown key(s) {', '.join(unknown)} in [{name}]; keys: {', '.join(fields)}")
+        raise BundleError(
+            f"deploy.toml: unknown key(s) {', '.join(unknown)} in [{name}]; keys: {', '.join(fields)}")
     values = {}
     for key, f in fields.items():
         where = f"deploy.toml: {name}.{key}"
@@ -229,7 +232,8 @@ class DeployConfig:
         allowed = set(_TABLES) | {"observation", "format"}
         unknown = sorted(set(data) - allowed)
         if unknown:
-            raise BundleError(f"deploy.toml: unknown table(s) {', '.join(unknown)}; tables: {', '.join(sorted(allowed))}")
+            raise BundleError(
+                f"deploy.toml: unknown table(s) {', '.join(unknown)}; tables: {', '.join(sorted(allowed))}")
         if data.get("format") != BUNDLE_FORMAT:
             raise BundleError(f"deploy.toml: format must be {BUNDLE_FORMAT!r}, got {data.get('format')!r}")
         for name in _REQUIRED_TABLES:
@@ -260,6 +264,15 @@ class DeployConfig:
             out[name] = {f.name: _plain(getattr(table, f.name)) for f in dataclasses.fields(table)}
         return out
 
+    def to_toml(self) -> str:
+        """deploy.toml text (compact inline arrays); `from_toml(to_toml())` round-trips."""
+        data = self.to_dict()
+        lines = ["# Dogger policy bundle settings; schema in docs/robot.md",
+                 f"format = {_toml_value(data.pop('format'))}"]
+        for name, table in data.items():
+            lines += ["", f"[{name}]"] + [f"{k} = {_toml_value(v)}" for k, v in table.items()]
+        return "\n".join(lines) + "\n"
+
     # ----- views the runtime uses ------------------------------------------------------------
     @property
     def ranges(self) -> cg.Ranges:
@@ -274,6 +287,19 @@ class DeployConfig:
     def power_model(self) -> PowerModel:
         e = self.energy
         return PowerModel(e.resistance_ohm, e.torque_constant, e.velocity_constant, e.system_power_w)
+
+
+def _toml_value(v: Any) -> str:
+    """A TOML literal for the kinds deploy.toml uses (JSON strings are valid TOML basic strings)."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {type(v).__name__} to deploy.toml")
 
 
 def _plain(v: Any) -> Any:

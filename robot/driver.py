@@ -62,6 +62,7 @@ class CyberGearBus:
         self.name = name
         self.dropped_frames = 0
         self.error_frames = 0
+        self._reports: list[cgp.FaultReport] = []
 
     # ----- raw I/O ----------------------------------------------------------------------------
     def send(self, frame: cg.Frame) -> None:
@@ -92,9 +93,15 @@ class CyberGearBus:
                 return cg.Frame(msg.arbitration_id, bytes(msg.data))
 
     def drain(self) -> int:
-        """Drop whatever is waiting (late replies of an earlier request); returns how many."""
+        """Drop whatever is waiting (late replies of an earlier request); returns how many.
+
+        Unsolicited type-21 fault reports are kept for the next `collect_feedback`.
+        """
         count = 0
-        while self.receive(0.0) is not None:
+        while (frame := self.receive(0.0)) is not None:
+            report = self._fault_report(frame)
+            if report is not None:
+                self._reports.append(report)
             count += 1
         return count
 
@@ -126,10 +133,9 @@ class CyberGearBus:
         while True:
             reply = self.receive(max(deadline - time.monotonic(), 0.0))
             if reply is None:
-                raise MotorTimeout(
-                    f"{self.name}: motor {motor_id} did not answer within {self.reply_timeout_s * 1e3:.1f} ms",
-                    motor_id=motor_id,
-                )
+                ms = self.reply_timeout_s * 1e3
+                raise MotorTimeout(f"{self.name}: motor {motor_id} did not answer within {ms:.1f} ms",
+                                   motor_id=motor_id)
             if self._is_reply(reply, motor_id, reply_type):
                 return reply
             report = self._fault_report(reply)
@@ -151,7 +157,8 @@ class CyberGearBus:
 
     def stop(self, motor_id: int, clear_faults: bool = False) -> cg.Feedback:
         """Type 4: stop (reset mode); `clear_faults` also clears the fault state."""
-        reply = self.request(cg.encode_stop(motor_id, self.host_id, clear_faults), motor_id, cg.CommType.FEEDBACK)
+        frame = cg.encode_stop(motor_id, self.host_id, clear_faults)
+        reply = self.request(frame, motor_id, cg.CommType.FEEDBACK)
         return cg.decode_feedback(reply, self.ranges)
 
     def set_zero(self, motor_id: int) -> cg.Feedback:
@@ -165,11 +172,13 @@ class CyberGearBus:
     def read_param(self, motor_id: int, name: str | int) -> float | int:
         """Type 17 read of a table 0x70xx parameter."""
         p = cgp.param(name)
-        reply = self.request(cgp.encode_read_param(motor_id, p, self.host_id), motor_id, cg.CommType.READ_PARAM)
+        frame = cgp.encode_read_param(motor_id, p, self.host_id)
+        reply = self.request(frame, motor_id, cg.CommType.READ_PARAM)
         _motor, index, value = cgp.decode_param_reply(reply)
         if index != p.index:
-            raise MotorFault(f"{self.name}: motor {motor_id} answered parameter {index:#06x} for {p.index:#06x}",
-                             motor_id=motor_id)
+            raise MotorFault(
+                f"{self.name}: motor {motor_id} answered parameter {index:#06x} for {p.index:#06x}",
+                motor_id=motor_id)
         return value
 
     def write_param(self, motor_id: int, name: str | int, value: float | int) -> cg.Feedback:
@@ -203,7 +212,8 @@ class CyberGearBus:
     def collect_feedback(self, motor_ids: Iterable[int], deadline: float) -> ExchangeResult:
         """Type-2 replies of `motor_ids` until all came or `deadline` (time.monotonic) passed."""
         waiting = set(motor_ids)
-        result = ExchangeResult({}, [], [])
+        result = ExchangeResult({}, [], self._reports)
+        self._reports = []
         while waiting:
             frame = self.receive(max(deadline - time.monotonic(), 0.0))
             if frame is None:

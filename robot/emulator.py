@@ -223,7 +223,8 @@ class EmulatedRobot:
         temp = float(st.temperature_c[i]) if m.temperature_override_c is None else m.temperature_override_c
         faults = m.injected_faults | (cg.FAULT_OVER_TEMP if temp >= OVER_TEMP_LIMIT_C else 0)
         fb = cg.Feedback(
-            motor_id=m.motor_id, host_id=self.host_id, mode=int(m.mode), faults=cg.FaultFlags.from_bits(faults),
+            motor_id=m.motor_id, host_id=self.host_id, mode=int(m.mode),
+            faults=cg.FaultFlags.from_bits(faults),
             position=(st.q[i] - m.offset) / m.sign - m.zero, velocity=st.qd[i] / m.sign,
             torque=st.torque[i] / m.sign, temperature_c=temp,
         )

@@ -33,9 +33,11 @@ def parse_channels(text: str, count: int = len(LEG_NAMES)) -> list[str]:
 
 def open_bus(interface: str, channel: str, *, fd: bool = False) -> can.BusABC:
     """One python-can bus; ChannelError with the channel's name when it cannot be opened."""
-    if interface == "socketcan" and sys.platform.startswith("linux") and not Path("/sys/class/net", channel).exists():
-        raise ChannelError(f"CAN channel {channel!r} does not exist (no /sys/class/net/{channel}); "
-                           f"bring it up with: ip link set {channel} up type can bitrate 1000000 restart-ms 100")
+    linux = sys.platform.startswith("linux")
+    if interface == "socketcan" and linux and not Path("/sys/class/net", channel).exists():
+        raise ChannelError(
+            f"CAN channel {channel!r} does not exist (no /sys/class/net/{channel}); bring it up with: "
+            f"ip link set {channel} up type can bitrate 1000000 restart-ms 100")
     try:
         return can.Bus(interface=interface, channel=channel, fd=fd)
     except (can.CanError, OSError, ValueError, ImportError) as exc:
@@ -89,5 +91,6 @@ def open_imu(config: DeployConfig) -> Mpu6050Dmp:
     try:
         imu.configure(image_path.read_bytes())
     except (OSError, ImuError) as exc:
-        raise ChannelError(f"MPU-6050 at {config.imu.address:#04x} on I2C {config.imu.i2c_bus}: {exc}") from None
+        where = f"MPU-6050 at {config.imu.address:#04x} on I2C {config.imu.i2c_bus}"
+        raise ChannelError(f"{where}: {exc}") from None
     return imu

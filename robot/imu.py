@@ -69,7 +69,8 @@ class I2CTransport(Protocol):
     def write_i2c_block_data(self, address: int, register: int, data: list[int]) -> None: ...
 
 
-def decode_dmp_packet(packet: bytes, gyro_lsb_per_dps: float = GYRO_LSB_PER_DPS) -> tuple[np.ndarray, np.ndarray]:
+def decode_dmp_packet(packet: bytes,
+                      gyro_lsb_per_dps: float = GYRO_LSB_PER_DPS) -> tuple[np.ndarray, np.ndarray]:
     """(unit quaternion wxyz, gyro rad/s) from one 42-byte MotionApps 2.0 packet.
 
     The quaternion is Q30 and renormalised. The gyro words are int32 whose top 16 bits are the raw

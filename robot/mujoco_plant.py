@@ -2,9 +2,10 @@
 
 `mujoco` is imported when a `MujocoPlant` is built, never at module import, so the robot runtime
 runs without it. The plant finds its 12 actuators by name (the order of deploy.toml
-``model.actuators``, i.e. actuator order 3*leg + joint), requires each to be a plain force motor
-(gear 1, fixed gain 1, no bias), and applies the CyberGear law τ = Kp(p*−p) + Kd(v*−v) + τ_ff,
-clipped to ±12 N·m, as the actuator force at every model timestep. Joint position and velocity are
+``model.actuators``, i.e. actuator order 3*leg + joint), turns each into a direct torque motor
+(a position servo in the MJCF loses its gains in the emulator's copy; gear must be 1), and applies the
+CyberGear law τ = Kp(p*−p) + Kd(v*−v) + τ_ff, clipped to ±12 N·m, as the actuator force at every
+model timestep. Joint position and velocity are
 the actuator's length and velocity, so it works for any joint transmission.
 """
 
@@ -36,8 +37,9 @@ class MujocoPlant:
       peak_torque: clip of the control law, N·m.
     """
 
-    def __init__(self, mjcf_path: str | Path, actuator_names: Sequence[str], *, imu_quat_sensor: str = "imu_quat",
-                 imu_gyro_sensor: str = "imu_gyro", torso_body: str | None = None, keyframe: str = "home",
+    def __init__(self, mjcf_path: str | Path, actuator_names: Sequence[str], *,
+                 imu_quat_sensor: str = "imu_quat", imu_gyro_sensor: str = "imu_gyro",
+                 torso_body: str | None = None, keyframe: str = "home",
                  power: PowerModel = PowerModel(), peak_torque: float = PEAK_TORQUE) -> None:
         import mujoco
 
@@ -70,19 +72,26 @@ class MujocoPlant:
 
     # ----- set-up helpers ---------------------------------------------------------------------
     def _actuator_id(self, name: str) -> int:
+        """The actuator's id, turned into a direct torque motor (gain 1, no bias) in this model copy.
+
+        The MJCF may model the motor as a position servo (mjcf_builder does, for training); the
+        emulator applies the CyberGear law itself from the commanded Kp, Kd, p*, v*, τ_ff, so the
+        servo's own gains are switched off here. Its force range stays.
+        """
         mj, m = self._mj, self.model
         i = mj.mj_name2id(m, mj.mjtObj.mjOBJ_ACTUATOR, name)
         if i < 0:
             names = [mj.mj_id2name(m, mj.mjtObj.mjOBJ_ACTUATOR, k) for k in range(m.nu)]
             raise ValueError(f"MJCF has no actuator {name!r}; it has: {', '.join(str(n) for n in names)}")
-        plain = (
-            m.actuator_gaintype[i] == mj.mjtGain.mjGAIN_FIXED and abs(m.actuator_gainprm[i, 0] - 1.0) < 1e-12
-            and m.actuator_biastype[i] == mj.mjtBias.mjBIAS_NONE and m.actuator_dyntype[i] == mj.mjtDyn.mjDYN_NONE
-            and abs(m.actuator_gear[i, 0] - 1.0) < 1e-12
-        )
-        if not plain:
-            raise ValueError(f"actuator {name!r} must be a plain <motor> with gear 1 (the emulator applies the "
-                             "CyberGear control law itself)")
+        if m.actuator_dyntype[i] != mj.mjtDyn.mjDYN_NONE or abs(m.actuator_gear[i, 0] - 1.0) > 1e-12:
+            raise ValueError(
+                f"actuator {name!r} must act directly on its joint (gear 1, no activation dynamics)")
+        m.actuator_gaintype[i] = mj.mjtGain.mjGAIN_FIXED
+        m.actuator_gainprm[i, :] = 0.0
+        m.actuator_gainprm[i, 0] = 1.0
+        m.actuator_biastype[i] = mj.mjtBias.mjBIAS_NONE
+        m.actuator_biasprm[i, :] = 0.0
+        m.actuator_ctrllimited[i] = 0
         return i
 
     def _find_torso(self, name: str | None) -> int:

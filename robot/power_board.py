@@ -161,7 +161,8 @@ def decode_reading(registers: dict[int, float | int]) -> PowerReading:
     """From the int32 registers 0x010..0x013."""
     missing = [r for r in (REG_VOLTAGE, REG_CURRENT, REG_TEMPERATURE, REG_ENERGY) if r not in registers]
     if missing:
-        raise PowerBoardError(f"power board reply lacks register(s) {', '.join(f'{r:#05x}' for r in missing)}")
+        regs = ", ".join(f"{r:#05x}" for r in missing)
+        raise PowerBoardError(f"power board reply lacks register(s) {regs}")
     energy = int(registers[REG_ENERGY])
     return PowerReading(
         voltage_v=_scaled(int(registers[REG_VOLTAGE]), 1e-3),
@@ -233,7 +234,8 @@ class PowerBoard:
                     return self.last
         except can.CanError as exc:
             raise PowerBoardError(f"power board bus: {exc}") from exc
-        raise PowerBoardError(f"power board {self.board_id} did not answer within {self.timeout_s * 1e3:.0f} ms")
+        ms = self.timeout_s * 1e3
+        raise PowerBoardError(f"power board {self.board_id} did not answer within {ms:.0f} ms")
 
 
 class EmulatedPowerBoard:
@@ -261,7 +263,8 @@ class EmulatedPowerBoard:
 
     def reply_data(self) -> bytes:
         current = self.power_w() / self.voltage_v
-        values = [int(self.voltage_v * 1e3), int(current * 1e3), int(self.temperature_c * 1e3), self._raw_energy()]
+        values = [int(self.voltage_v * 1e3), int(current * 1e3), int(self.temperature_c * 1e3),
+                  self._raw_energy()]
         return pad_fd(encode_reply("int32", REG_VOLTAGE, values))
 
     def handle(self, msg: can.Message) -> None:

@@ -107,6 +107,7 @@ class Runtime:
         self.ticks = 0
         self.loop_ms: list[float] = []
         self.overruns = 0
+        self._next_power: float | None = None
         self._last_cmds: list[dict[int, cg.OperationCommand]] = [{} for _ in hw.legs]
 
     # ----- coordinates ------------------------------------------------------------------------
@@ -115,7 +116,8 @@ class Runtime:
 
     def _motor_command(self, i: int, q_des: float, kp: float, kd: float, tau: float) -> cg.OperationCommand:
         s = self.sign[i]
-        return cg.OperationCommand(position=s * (q_des - self.offset[i]), velocity=0.0, kp=kp, kd=kd, torque=s * tau)
+        return cg.OperationCommand(position=s * (q_des - self.offset[i]), velocity=0.0, kp=kp, kd=kd,
+                                   torque=s * tau)
 
     def _store_feedback(self, leg: int, fb: cg.Feedback) -> None:
         k = self.hw.legs[leg].motor_ids.index(fb.motor_id)
@@ -128,9 +130,23 @@ class Runtime:
     def start(self) -> bool:
         """Check that every motor of the bundle answers, then clear faults and enable them.
 
-        Returns False (and trips `motor_mismatch`, no motor enabled) when a motor id does not answer.
+        Returns False (and trips `motor_mismatch`, no motor enabled) when a motor id does not answer,
+        or False after tripping when enabling fails.
         """
         now = self.clock.now()
+        if not self._all_motors_answer(now) or not self._enable_all(now):
+            self._damp(now)
+            return False
+        self.q_start = self.q.copy()
+        self._last_cmds = self._hold(self.q)  # hold the present pose until the first period
+        self.started, self.t_start = True, now
+        start = getattr(self.hw.commands, "start", None)
+        if callable(start):
+            start(now)
+        log.info("runtime started: %d motors enabled", sum(len(b.motor_ids) for b in self.hw.legs))
+        return True
+
+    def _all_motors_answer(self, now: float) -> bool:
         missing = []
         for leg, bus in enumerate(self.hw.legs):
             try:
@@ -141,33 +157,29 @@ class Runtime:
             missing += [f"{LEG_NAMES[leg]} ({bus.name}) motor {m}" for m, ok in answers.items() if not ok]
         if missing:
             self.safety.trip(now, sf.MOTOR_MISMATCH, "bundle motor ids do not answer: " + ", ".join(missing))
-            self._damp(now)
-            return False
+        return not missing
+
+    def _enable_all(self, now: float) -> bool:
+        kinds = {MotorFault: sf.MOTOR_FAULT, MotorTimeout: sf.MISSING_FEEDBACK, BusError: sf.CAN_ERROR}
         try:
             for leg, bus in enumerate(self.hw.legs):
                 for m in bus.motor_ids:
                     bus.stop(m, clear_faults=True)
                     self._store_feedback(leg, bus.enable(m))
         except (MotorFault, MotorTimeout, BusError) as exc:
-            self.safety.trip(now, sf.MOTOR_FAULT if isinstance(exc, MotorFault) else sf.MISSING_FEEDBACK
-                             if isinstance(exc, MotorTimeout) else sf.CAN_ERROR, f"enable: {exc}")
-            self._damp(now)
+            self.safety.trip(now, kinds[type(exc)], f"enable: {exc}")
             return False
-        self.q_start = self.q.copy()
-        for leg, bus in enumerate(self.hw.legs):  # hold the present pose until the first period
-            self._last_cmds[leg] = {m: self._motor_command(self._joint(leg, k), self.q[self._joint(leg, k)],
-                                                           float(self.kp[self._joint(leg, k)]),
-                                                           float(self.kd[self._joint(leg, k)]), 0.0)
-                                    for k, m in enumerate(bus.motor_ids)}
-        self.started, self.t_start = True, now
-        start = getattr(self.hw.commands, "start", None)
-        if callable(start):
-            start(now)
-        log.info("runtime started: %d motors enabled", sum(len(b.motor_ids) for b in self.hw.legs))
         return True
 
+    def _hold(self, q: np.ndarray) -> list[dict[int, cg.OperationCommand]]:
+        """Commands that hold joint positions `q` with the bundle's gains and no feed-forward."""
+        return [{m: self._motor_command(i, q[i], self.kp[i], self.kd[i], 0.0)
+                 for k, m in enumerate(bus.motor_ids) for i in [self._joint(leg, k)]}
+                for leg, bus in enumerate(self.hw.legs)]
+
     # ----- bus rounds -------------------------------------------------------------------------
-    def _exchange(self, now: float, commands: list[dict[int, cg.OperationCommand]], check: bool = True) -> None:
+    def _exchange(self, now: float, commands: list[dict[int, cg.OperationCommand]],
+                  check: bool = True) -> None:
         """Send on every bus, then collect every reply; record faults unless `check` is False."""
         sent = []
         for leg, bus in enumerate(self.hw.legs):
@@ -195,8 +207,9 @@ class Runtime:
                 for m in commands[leg]:
                     self.safety.count_reply(now, where, leg, m, m in result.feedback)
                 for rep in result.fault_reports:
-                    self.safety.trip(now, sf.MOTOR_FAULT, f"{where} fault report from {rep.source}/{rep.dest}: "
-                                     f"{', '.join(rep.names()) or hex(rep.fault_word)}")
+                    what = ", ".join(rep.names()) or hex(rep.fault_word)
+                    detail = f"{where} fault report from {rep.source}/{rep.dest}: {what}"
+                    self.safety.trip(now, sf.MOTOR_FAULT, detail)
 
     def _damp(self, now: float) -> None:
         """Damping commands to every motor; errors are logged, never raised."""
@@ -223,8 +236,9 @@ class Runtime:
             self.safety.trip(now, sf.COMMAND_LOST, str(exc))
 
     def _decide(self, now: float) -> None:
-        step = ob.step_observation(np, self.design, np.array(self.command.as_tuple()), self.gravity, self.yaw_rate,
-                                   self.q, self.standing, self.action)
+        command = np.array(self.command.as_tuple())
+        step = ob.step_observation(np, self.design, command, self.gravity, self.yaw_rate, self.q,
+                                   self.standing, self.action)
         self.history = (ob.fill_history(np, step, self.config.observation.history) if self.history is None
                         else ob.push_history(np, self.history, step))
         elapsed = now - (self.t_start or now)
@@ -269,26 +283,35 @@ class Runtime:
         self.loop_ms.append((time.perf_counter() - wall) * 1e3)
         self._record(now)
 
+    def _read_power(self, now: float):
+        """Query the power board at the telemetry rate; failures are logged (energy is not a safety input)."""
+        if self.hw.power is None or (self._next_power is not None and now < self._next_power - 1e-9):
+            return None
+        base = now if self._next_power is None else self._next_power
+        self._next_power = max(base + 1.0 / self.config.telemetry.rate_hz, now)
+        try:
+            return self.hw.power.read()
+        except PowerBoardError as exc:
+            log.warning("power board: %s", exc)
+            return None
+
     def _record(self, now: float) -> None:
+        power = self._read_power(now)
         tel = self.hw.telemetry
         if tel is None or not tel.wants_sample(now):
             return
-        power = None
-        if self.hw.power is not None:
-            try:
-                power = self.hw.power.read()
-            except PowerBoardError as exc:
-                log.warning("power board: %s", exc)
         reason = self.safety.reason
         tel.offer(now, {
             "t": round(now, 4), "state": "damping" if self.safety.tripped else "running",
             "reason": None if reason is None else f"{reason.kind}: {reason.detail}",
-            "cmd": list(self.command.as_tuple()), "q": self.q.round(4).tolist(), "qd": self.qd.round(3).tolist(),
+            "cmd": list(self.command.as_tuple()), "q": self.q.round(4).tolist(),
+            "qd": self.qd.round(3).tolist(),
             "tau": self.tau.round(3).tolist(), "q_des": self.q_des.round(4).tolist(),
             "tau_ff": self.tau_ff.round(3).tolist(), "temp": self.temperature.round(1).tolist(),
             "gravity": self.gravity.round(4).tolist(), "yaw_rate": round(self.yaw_rate, 4),
             "energy_wh": None if self.hw.power is None else round(self.hw.power.energy.total_wh, 6),
-            "voltage": None if power is None else power.voltage_v, "current": None if power is None else power.current_a,
+            "voltage": None if power is None else power.voltage_v,
+            "current": None if power is None else power.current_a,
             "loop_ms": round(self.loop_ms[-1], 3) if self.loop_ms else None,
         })
 
@@ -304,12 +327,14 @@ class Runtime:
             while True:
                 self.clock.sleep_until(next_t)
                 now = self.clock.now()
-                if (duration_s is not None and now - t0 >= duration_s - 1e-9) or (stop is not None and stop.is_set()):
+                if duration_s is not None and now - t0 >= duration_s - 1e-9:
+                    break
+                if stop is not None and stop.is_set():
                     break
                 if not self.safety.tripped and self.hw.commands.finished(now):
                     break
                 reason = self.safety.reason
-                if reason is not None and stop_after_trip_s is not None and now - reason.time >= stop_after_trip_s:
+                if reason and stop_after_trip_s is not None and now - reason.time >= stop_after_trip_s:
                     break
                 self.tick()
                 next_t += self.period

@@ -27,6 +27,9 @@ from robot.telemetry import Telemetry
 
 log = logging.getLogger(__name__)
 _COUNTER = itertools.count()
+# The emulated motors answer from Python threads: on a loaded machine a reply can take longer than a
+# real motor's. Simulated time does not move while the loop waits, so a longer timeout costs nothing.
+EMULATED_REPLY_TIMEOUT_S = 0.05
 
 
 class PlantPower:
@@ -68,10 +71,13 @@ class EmulatedSetup:
             bus.shutdown()
 
 
-def build_emulated(config: DeployConfig, plant: Plant, commands: CommandSource | Callable[[SimClock], CommandSource],
-                   *, telemetry: Telemetry | None = None, power_board: bool = True,
+def build_emulated(config: DeployConfig, plant: Plant,
+                   commands: CommandSource | Callable[[SimClock], CommandSource], *,
+                   telemetry: Telemetry | None = None, power_board: bool = True,
                    emulated_motor_ids: Any = None) -> EmulatedSetup:
     """Wire the runtime's hardware to emulators on fresh virtual channels.
+
+    Reply timeouts are at least `EMULATED_REPLY_TIMEOUT_S` (wall clock).
 
     Args:
       config: the bundle's deploy.toml.
@@ -85,8 +91,9 @@ def build_emulated(config: DeployConfig, plant: Plant, commands: CommandSource |
     prefix = f"dogger-sim-{os.getpid()}-{next(_COUNTER)}"
     channels = [f"{prefix}-{ch}" for ch in config.can.channels]
     clock = SimClock()
-    emulator = EmulatedRobot(plant, channels, emulated_motor_ids or config.can.motor_ids, host_id=config.can.host_id,
-                             ranges=config.ranges, signs=config.can.motor_sign, offsets=config.can.zero_offset)
+    c = config.can
+    emulator = EmulatedRobot(plant, channels, emulated_motor_ids or c.motor_ids, host_id=c.host_id,
+                             ranges=config.ranges, signs=c.motor_sign, offsets=c.zero_offset)
     emulator.start()
     clock.add_listener(emulator.advance)
     buses: list[can.BusABC] = []
@@ -94,12 +101,14 @@ def build_emulated(config: DeployConfig, plant: Plant, commands: CommandSource |
     for leg, ch in enumerate(channels):
         bus = can.Bus(interface="virtual", channel=ch, receive_own_messages=False)
         buses.append(bus)
-        legs.append(CyberGearBus(bus, config.can.motor_ids[leg], host_id=config.can.host_id, ranges=config.ranges,
-                                 reply_timeout_s=config.can.reply_timeout_s, name=f"{LEG_NAMES[leg]}:{config.can.channels[leg]}"))
+        legs.append(CyberGearBus(bus, c.motor_ids[leg], host_id=c.host_id, ranges=config.ranges,
+                                 reply_timeout_s=max(c.reply_timeout_s, EMULATED_REPLY_TIMEOUT_S),
+                                 name=f"{LEG_NAMES[leg]}:{c.channels[leg]}"))
     board, reader = None, None
     if power_board:
         power = PlantPower(plant, config.energy.system_power_w)
-        board = EmulatedPowerBoard(f"{prefix}-power", lambda: power.watts, board_id=config.power_board.board_id)
+        board = EmulatedPowerBoard(f"{prefix}-power", lambda: power.watts,
+                                   board_id=config.power_board.board_id)
         clock.add_listener(power.update)
         clock.add_listener(board.advance)
         board.start()
@@ -108,7 +117,7 @@ def build_emulated(config: DeployConfig, plant: Plant, commands: CommandSource |
         reader = PowerBoard(pbus, config.power_board.board_id, config.power_board.host_id, timeout_s=0.02)
     imu = EmulatedImu(plant.imu)
     source = commands(clock) if callable(commands) and not hasattr(commands, "current") else commands
-    hw = Hardware(legs=legs, imu=imu, commands=source, power=reader, telemetry=telemetry)  # type: ignore[arg-type]
+    hw = Hardware(legs=legs, imu=imu, commands=source, power=reader, telemetry=telemetry)
     return EmulatedSetup(clock, plant, emulator, imu, board, hw, buses)
 
 
@@ -141,7 +150,8 @@ def simulate(bundle: Bundle, commands: CommandSource, seconds: float | None = No
 
         m = config.model
         plant = MujocoPlant(bundle.model_path, m.actuators, imu_quat_sensor=m.imu_quat_sensor,
-                            imu_gyro_sensor=m.imu_gyro_sensor, torso_body=m.torso_body, power=config.power_model)
+                            imu_gyro_sensor=m.imu_gyro_sensor, torso_body=m.torso_body,
+                            power=config.power_model)
     setup = build_emulated(config, plant, commands, telemetry=telemetry)
     try:
         runtime = Runtime(config, OnnxPolicy(bundle.policy_path), setup.hardware, setup.clock)

@@ -88,25 +88,33 @@ def _run(evaluator, task, handle, budget, plan, sampler, seed, study_name, polic
         TextColumn("{task.fields[rate]:.1f} trials/s"), TextColumn("best CoT {task.fields[best]}"),
         TimeElapsedColumn(),
     )
-    with Progress(*columns, console=err_console, transient=False) as bar:
-        tid = bar.add_task(task.name, total=budget, rate=0.0, best="—")
+    bar = Progress(*columns, console=err_console, transient=False)
+    tid = bar.add_task(task.name, total=budget, rate=0.0, best="—")
 
-        def on_round(p) -> None:
-            best = f"{p.best_value:.2f} J/m (#{p.best_trial})" if p.best_trial is not None else "—"
-            bar.update(tid, completed=min(p.n_complete, budget), rate=p.trials_per_s, best=best)
+    def on_round(p) -> None:  # the first call comes once the study is open and checked
+        best = f"{p.best_value:.2f} J/m (#{p.best_trial})" if p.best_trial is not None else "—"
+        bar.update(tid, completed=min(p.n_complete, budget), rate=p.trials_per_s, best=best)
+        bar.start()
 
+    try:
         return select(evaluator, task, progress=on_round, **kwargs)
+    finally:
+        bar.stop()
 
 
 def _report(result) -> None:
     d = result.best_design
-    console.print(f"study {result.study_name} in {result.storage_url}: {result.n_complete} complete trials "
-                  f"({result.session_trials} in this run, {result.n_failed_designs} failed designs)")
-    note = "  [red](every design failed: this is the penalty)[/]" if result.best_is_penalty else ""
-    console.print(f"best trial #{result.best_trial}: CoT {result.best_value:.2f} J/m{note}")
-    console.print("best design: " + ",".join(f"{v:g}" for v in d.as_vector())
-                  + f"  (ø sampled {result.best_params['wheel_diameter_mm']:.2f} mm)")
-    console.print(f"inspect: {dashboard_command(result.storage_url)}")
+    lines = [
+        f"study {result.study_name} in {result.storage_url}: {result.n_complete} complete trials "
+        f"({result.session_trials} in this run, {result.n_failed_designs} failed designs)",
+        f"best trial #{result.best_trial}: CoT {result.best_value:.2f} J/m"
+        + ("  [red](every design failed: this is the penalty)[/]" if result.best_is_penalty else ""),
+        "best design: " + ",".join(f"{v:g}" for v in d.as_vector())
+        + f"  (ø sampled {result.best_params['wheel_diameter_mm']:.2f} mm)",
+        f"inspect: {dashboard_command(result.storage_url)}",
+    ]
+    for line in lines:
+        console.print(line, soft_wrap=True)
 
 
 def register(app: typer.Typer) -> None:

@@ -14,14 +14,13 @@ import dataclasses
 import logging
 import math
 import time
-import warnings
 from typing import Callable
 
 import numpy as np
 import optuna
-from optuna.trial import FrozenTrial, Trial, TrialState
+from optuna.trial import FrozenTrial, TrialState
 
-from codesign.selection import space, workers
+from codesign.selection import asking, space, workers
 from codesign.selection.errors import SelectionError, StudyMismatchError
 from codesign.selection.evaluator import BatchEvaluator, EvalResult, check_results, objective_value
 from codesign.selection.sampler import SamplerConfig, TrialSeededTPE
@@ -165,64 +164,70 @@ def default_study_name(task: Task, policy: str, seed: int) -> str:
     return f"dogger-{task.name}-{policy}-seed{seed}"
 
 
-def _ask_batch(study: optuna.Study, n: int, me: workers.WorkerIdentity) -> list[Trial]:
-    dists = space.distributions()
-    trials: list[Trial] = []
+def _ask_batch(
+    study: optuna.Study, n: int, me: workers.WorkerIdentity, budget: int, config: SamplerConfig, seed: int
+) -> list[asking.Asked]:
+    """Ask n designs (retries first), keeping only the trials within the budget."""
+    asked: list[asking.Asked] = []
     try:
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", message="Heartbeat of storage is supposed")
-            for _ in range(n):
-                trial = study.ask(fixed_distributions=dists)
-                trials.append(trial)
-                trial.set_user_attr("worker", me.as_attr())
-                trial.set_user_attr("design", space.snapped_vector(trial.params).tolist())
+        asking.pop_waiting(study, n, me, asked)
+        if len(asked) < n:
+            asking.ask_fresh(study, n - len(asked), me, config, seed, asked)
+        return _drop_over_budget(study, asked, budget)
     except BaseException as exc:
-        _fail(study, trials, "error", f"while asking: {type(exc).__name__}: {exc}"[:500])
+        _fail(study, asked, "error", f"while asking: {type(exc).__name__}: {exc}"[:500])
         raise
-    return trials
 
 
-def _fail(study: optuna.Study, trials: list[Trial], key: str, reason: str) -> None:
-    for trial in trials:
+def _fail(study: optuna.Study, asked: list[asking.Asked], key: str, reason: str) -> None:
+    storage = study._storage
+    for a in asked:
         try:
-            trial.set_user_attr(key, reason)
-            study.tell(trial, state=TrialState.FAIL, skip_if_finished=True)
+            storage.set_trial_user_attr(a.trial_id, key, reason)
+            storage.set_trial_state_values(a.trial_id, TrialState.FAIL)
         except optuna.exceptions.UpdateFinishedTrialError:
             pass
 
 
-def _drop_over_budget(study: optuna.Study, trials: list[Trial], budget: int) -> list[Trial]:
-    over = workers.over_budget(study, [t.number for t in trials], budget)
+def _drop_over_budget(study: optuna.Study, asked: list[asking.Asked], budget: int) -> list[asking.Asked]:
+    """Fail the trials ranked past the budget; fills in the trials' numbers."""
+    numbers, over = workers.over_budget(study, [a.trial_id for a in asked], budget)
+    for a in asked:
+        a.number = numbers.get(a.trial_id, a.number)
     if over:
-        log.info("trials %s are past the budget of %d (another worker asked first): dropped", sorted(over), budget)
-        _fail(study, [t for t in trials if t.number in over], "over_budget", "true")
-    return [t for t in trials if t.number not in over]
+        log.info("trials %s are past the budget of %d (another worker asked first): dropped",
+                 sorted(numbers.get(i, -1) for i in over), budget)
+        _fail(study, [a for a in asked if a.trial_id in over], "over_budget", "true")
+    return [a for a in asked if a.trial_id not in over]
 
 
 def _tell_batch(
-    study: optuna.Study, trials: list[Trial], results: list[EvalResult], penalty: float, budget: int
+    study: optuna.Study, asked: list[asking.Asked], results: list[EvalResult], penalty: float, budget: int
 ) -> int:
-    kept = _drop_over_budget(study, trials, budget)
+    """Tell the batch's values (penalty for failed designs); returns the trials completed."""
+    kept = {a.trial_id for a in _drop_over_budget(study, asked, budget)}
+    storage = study._storage
     told = 0
-    for trial, result in zip(trials, results):
-        if trial not in kept:
+    for a, result in zip(asked, results):
+        if a.trial_id not in kept:
             continue
         value, reason = objective_value(result, penalty)
+        attrs = {**result.as_attrs(), "design": space.snapped_vector(a.params).tolist(), "failed": reason}
         try:
-            trial.set_user_attr("eval", result.as_attrs())
-            trial.set_user_attr("failed", reason or False)
-            study.tell(trial, value)
+            storage.set_trial_user_attr(a.trial_id, "eval", attrs)
+            storage.set_trial_user_attr(a.trial_id, "failed", reason or False)
+            storage.set_trial_state_values(a.trial_id, TrialState.COMPLETE, [value])
             told += 1
         except optuna.exceptions.UpdateFinishedTrialError:
-            log.warning("trial %d was failed by another worker before its tell; its result is dropped", trial.number)
+            log.warning("trial %d was failed by another worker before its tell; its result is dropped", a.number)
         if not reason and value > penalty:
-            log.warning("trial %d: CoT %.1f J/m is above the task penalty %.1f", trial.number, value, penalty)
+            log.warning("trial %d: CoT %.1f J/m is above the task penalty %.1f", a.number, value, penalty)
     return told
 
 
-def _evaluate(evaluator: BatchEvaluator, trials: list[Trial], seed: int) -> list[EvalResult]:
-    designs = np.array([space.snapped_vector(t.params) for t in trials], dtype=np.float64)
-    return check_results(evaluator(designs, seed), len(trials))
+def _evaluate(evaluator: BatchEvaluator, asked: list[asking.Asked], seed: int) -> list[EvalResult]:
+    designs = np.array([space.snapped_vector(a.params) for a in asked], dtype=np.float64)
+    return check_results(evaluator(designs, seed), len(asked))
 
 
 def _best(study: optuna.Study) -> tuple[FrozenTrial | None, int]:
@@ -267,7 +272,7 @@ def select(
       wait_for_others: when the rest of the budget is being evaluated by other workers, wait for
         them (and take over their trials if they die) instead of returning at once.
       poll_s: seconds between looks while waiting.
-      progress: called after every round.
+      progress: called once the study is open, then after every round.
 
     Returns:
       The study's best design so far (`SelectionResult`).
@@ -291,6 +296,7 @@ def select(
     study = _open_study(handle, name, seed, sampler, _study_attrs(task, seed, policy, sampler))
     me = workers.WorkerIdentity.current()
     start, session = time.monotonic(), 0
+    _emit(progress, study, budget, start, session)
     while True:
         workers.reclaim_stale(
             study, me, max_retries=max_retries, orphan_after_s=orphan_after_s,
@@ -300,29 +306,43 @@ def select(
         if c.complete >= budget:
             break
         n = plan.next_size(c.complete + c.running, budget, sampler.n_startup_trials)
-        if n <= 0:
+        if n <= 0:  # the rest of the budget is RUNNING in other workers
             if not wait_for_others:
                 break
             time.sleep(poll_s)
             continue
-        trials = _drop_over_budget(study, _ask_batch(study, n, me), budget)
-        if not trials:
-            continue
-        try:
-            with handle.heartbeat([t._trial_id for t in trials]):
-                results = _evaluate(evaluator, trials, seed)
-        except BaseException as exc:
-            _fail(study, trials, "error", f"{type(exc).__name__}: {exc}"[:500])
-            raise
-        session += _tell_batch(study, trials, results, task.penalty, budget)
-        if progress is not None:
-            best, failed = _best(study)
-            progress(Progress(
-                n_complete=workers.counts(study).complete, budget=budget,
-                best_value=best.value if best else math.nan, best_trial=best.number if best else None,
-                n_failed_designs=failed, elapsed_s=time.monotonic() - start, session_trials=session,
-            ))
+        session += _round(study, handle, evaluator, task, n, me, budget, sampler, seed)
+        _emit(progress, study, budget, start, session)
     return _result(study, handle, name, session, time.monotonic() - start)
+
+
+def _round(
+    study: optuna.Study, handle: StorageHandle, evaluator: BatchEvaluator, task: Task, n: int,
+    me: workers.WorkerIdentity, budget: int, sampler: SamplerConfig, seed: int,
+) -> int:
+    """Ask, evaluate and tell one batch; returns the trials completed."""
+    asked = _ask_batch(study, n, me, budget, sampler, seed)
+    if not asked:
+        return 0
+    try:
+        with handle.heartbeat([a.trial_id for a in asked]):
+            results = _evaluate(evaluator, asked, seed)
+    except BaseException as exc:
+        _fail(study, asked, "error", f"{type(exc).__name__}: {exc}"[:500])
+        raise
+    return _tell_batch(study, asked, results, task.penalty, budget)
+
+
+def _emit(progress: Callable[[Progress], None] | None, study: optuna.Study, budget: int, start: float,
+          session: int) -> None:
+    if progress is None:
+        return
+    best, failed = _best(study)
+    progress(Progress(
+        n_complete=workers.counts(study).complete, budget=budget,
+        best_value=best.value if best else math.nan, best_trial=best.number if best else None,
+        n_failed_designs=failed, elapsed_s=time.monotonic() - start, session_trials=session,
+    ))
 
 
 def _result(study: optuna.Study, handle: StorageHandle, name: str, session: int, elapsed: float) -> SelectionResult:

@@ -14,7 +14,7 @@ Seeding: the sampler's random stream is re-derived for every trial from (seed, t
 (`TrialSeededTPE`). A plain `TPESampler(seed=s)` restarts its stream when a study is resumed, so
 the start-up trials after a resume would repeat the first ones; two workers with one seed would
 propose identical designs. Seeding by trial number makes each trial's draw a function of the seed,
-its number and the study's history, whichever worker asks it.
+its number and the study's history, whichever worker asks it (and whichever storage holds it).
 """
 
 from __future__ import annotations
@@ -93,9 +93,9 @@ class SamplerConfig:
             )
 
 
-def trial_seed(seed: int, number: int) -> int:
-    """The sampler seed of trial `number` in a study seeded `seed`."""
-    return int(np.random.SeedSequence([seed, number]).generate_state(1)[0])
+def trial_seed(seed: int, *key: int) -> int:
+    """The sampler seed of the trial identified by `key` (its number) in a study seeded `seed`."""
+    return int(np.random.SeedSequence([seed, *key]).generate_state(1)[0])
 
 
 class TrialSeededTPE(BaseSampler):
@@ -110,10 +110,12 @@ class TrialSeededTPE(BaseSampler):
         self._seed = seed
         self._number: int | None = None
         self._current = config.tpe(trial_seed(seed, 0))
+        self.aliases: dict[int, tuple[int, ...]] = {}  # trial number here -> seed key to use instead
 
     def _for(self, trial: FrozenTrial) -> TPESampler:
         if trial.number != self._number:
-            self._current = self._config.tpe(trial_seed(self._seed, trial.number))
+            key = self.aliases.get(trial.number, (trial.number,))
+            self._current = self._config.tpe(trial_seed(self._seed, *key))
             self._number = trial.number
         return self._current
 
@@ -136,7 +138,8 @@ class TrialSeededTPE(BaseSampler):
     def after_trial(
         self, study: Study, trial: FrozenTrial, state: TrialState, values: Sequence[float] | None
     ) -> None:
-        self._config.tpe(trial_seed(self._seed, trial.number)).after_trial(study, trial, state, values)
+        key = self.aliases.get(trial.number, (trial.number,))
+        self._config.tpe(trial_seed(self._seed, *key)).after_trial(study, trial, state, values)
 
     def reseed_rng(self) -> None:
         self._current.reseed_rng()

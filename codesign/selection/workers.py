@@ -27,6 +27,7 @@ import datetime
 import logging
 import os
 import socket
+import warnings
 from pathlib import Path
 from typing import Iterable
 
@@ -152,7 +153,9 @@ def reclaim_stale(
 ) -> list[int]:
     """Fail the stale RUNNING trials of a study and re-enqueue them; returns their numbers."""
     if heartbeat:
-        optuna.storages.fail_stale_trials(study)  # its callback enqueues the retries
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+            optuna.storages.fail_stale_trials(study)  # its callback enqueues the retries
     failed = []
     for trial in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
         reason = stale_reason(trial, me, orphan_after_s)
@@ -206,8 +209,21 @@ def counts(study: optuna.Study) -> Counts:
     return Counts(by[TrialState.COMPLETE], by[TrialState.RUNNING], by[TrialState.WAITING])
 
 
-def over_budget(study: optuna.Study, numbers: Iterable[int], budget: int) -> set[int]:
-    """The trial numbers among `numbers` ranked past `budget` (see the module docstring)."""
-    ranked = sorted(t.number for t in study.get_trials(deepcopy=False, states=COUNTED_STATES))
+def over_budget(study: optuna.Study, trial_ids: Iterable[int], budget: int) -> tuple[dict[int, int], set[int]]:
+    """For some trials of the study: their numbers, and the ids ranked past `budget`.
+
+    Ranks are positions among the COMPLETE, RUNNING and WAITING trials in trial-number order (see
+    the module docstring). A trial no longer in those states (failed by another worker) counts as
+    past the budget.
+
+    Returns:
+      (trial id -> number for the given ids found, ids past the budget).
+    """
+    wanted = set(trial_ids)
+    trials = study.get_trials(deepcopy=False)
+    numbers = {t._trial_id: t.number for t in trials if t._trial_id in wanted}
+    ranked = sorted(t.number for t in trials if t.state in COUNTED_STATES)
     allowed = set(ranked[:budget])
-    return {n for n in numbers if n not in allowed}
+    states = {t._trial_id: t.state for t in trials if t._trial_id in wanted}
+    over = {i for i in wanted if numbers.get(i) not in allowed or states.get(i) not in COUNTED_STATES}
+    return numbers, over

@@ -1,0 +1,414 @@
+"""Design selection: TPE settings, the loop on analytic objectives, storages, resume, workers, CLI."""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import numpy as np
+import optuna
+import pytest
+import typer
+from optuna.trial import TrialState
+from typer.testing import CliRunner
+
+from codesign.selection import (
+    BatchPlan,
+    EvalResult,
+    EvaluatorError,
+    SamplerConfig,
+    SelectionError,
+    StorageError,
+    StudyMismatchError,
+    make_evaluator,
+    open_storage,
+    register_evaluator,
+    select,
+)
+from codesign.selection import analytic, evaluators, loop, workers
+from codesign.task import load_task
+from geometry.design import BOX_HIGH, BOX_LOW, snap_wheel_diameter
+
+REPO = Path(__file__).resolve().parents[2]
+TASK = load_task("task1")
+SMALL = SamplerConfig(n_startup_trials=20)
+optuna.logging.set_verbosity(optuna.logging.WARNING)
+
+# A worker process: runs `select` on a shared storage until the budget is reached.
+WORKER = r"""
+import json, sys
+import optuna
+optuna.logging.set_verbosity(optuna.logging.WARNING)
+from codesign.task import load_task
+from codesign.selection import BatchPlan, SamplerConfig, make_evaluator, select
+a = json.loads(sys.argv[1])
+task = load_task("task1")
+r = select(make_evaluator(a["policy"], task), task, budget=a["budget"], storage=a["storage"],
+           study_name=a["study"], plan=BatchPlan(batch_size=a["batch"]),
+           sampler=SamplerConfig(n_startup_trials=a["startup"]), policy=a["policy"], poll_s=0.05)
+print(json.dumps({"complete": r.n_complete, "session": r.session_trials}))
+"""
+
+
+def _worker(storage: str, study: str, policy: str, budget: int, batch: int = 10) -> subprocess.Popen:
+    args = {"storage": storage, "study": study, "policy": policy, "budget": budget, "batch": batch, "startup": 20}
+    return subprocess.Popen([sys.executable, "-c", WORKER, json.dumps(args)], cwd=REPO,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+@functools.lru_cache(maxsize=None)
+def _storage(url: str) -> optuna.storages.BaseStorage:
+    return open_storage(url).storage
+
+
+def _trials(url: str, study: str, states=None) -> list:
+    return optuna.load_study(study_name=study, storage=_storage(url)).get_trials(states=states)
+
+
+def _url(kind: str, tmp_path: Path) -> str:
+    if kind == "postgres":
+        url = os.environ.get("DOGGER_TEST_POSTGRES_URL")
+        if not url:
+            pytest.skip("DOGGER_TEST_POSTGRES_URL is not set (start a server with .ci/postgres.sh)")
+        return url
+    return {"sqlite": f"sqlite:///{tmp_path}/study.db", "journal": f"journal://{tmp_path}/study.log"}[kind]
+
+
+STORAGES = ["sqlite", "journal", pytest.param("postgres", marks=pytest.mark.postgres)]
+
+
+# ----- settings --------------------------------------------------------------------------------
+
+
+def test_sampler_sets_every_tab_ix_value():
+    cfg = SamplerConfig()
+    assert (cfg.n_startup_trials, cfg.n_ei_candidates, cfg.multivariate, cfg.group, cfg.constant_liar) == (
+        100, 192, True, True, True)
+    tpe = cfg.tpe(seed=3)
+    assert (tpe._n_startup_trials, tpe._n_ei_candidates, tpe._multivariate, tpe._group, tpe._constant_liar) == (
+        100, 192, True, True, True)
+    with pytest.raises(SelectionError, match="n_ei_candidates = 0"):
+        SamplerConfig(n_ei_candidates=0)
+    with pytest.raises(SelectionError, match="group = True needs multivariate"):
+        SamplerConfig(multivariate=False)
+
+
+def test_batch_plans():
+    thesis = BatchPlan.thesis()
+    sizes, claimed = [], 0
+    while (n := thesis.next_size(claimed, 1000, 100)) > 0:
+        sizes.append(n)
+        claimed += n
+    assert sizes == [100] + [20] * 45  # Sec. III-D2: 100 warm-up designs, 45 iterations of 20
+    assert BatchPlan.large(200).next_size(100, 1000, 100) == 200
+    assert BatchPlan(batch_size=20, startup_batch=30).next_size(90, 1000, 100) == 10
+    assert thesis.next_size(990, 1000, 100) == 10
+    with pytest.raises(SelectionError, match="batch_size = 0"):
+        BatchPlan(batch_size=0)
+
+
+# ----- the loop ----------------------------------------------------------------------------------
+
+
+def test_tpe_finds_the_optimum_of_the_bowl():
+    """Tab. IX TPE, batches of 20, 300 trials (a third of the thesis's budget).
+
+    Tolerance: within 2 % of the optimal CoT, the spread the thesis itself found between
+    optimisation runs of one task (Tab. XVII: -0.03 % to 1.97 %), and every parameter within a
+    quarter of its range of the optimum (the bowl is flattest in o, its lightest weight).
+    """
+    seed = 0
+    result = select(make_evaluator("analytic:bowl", TASK), TASK, budget=300, storage="memory://", seed=seed)
+    optimum = analytic.OPTIMA["bowl"]
+    floor = analytic.analytic_cot("bowl", optimum[None], seed)[0]
+    assert result.n_complete == 300
+    assert result.best_value - floor <= 0.02 * floor
+    distance = np.abs(result.best_design.as_vector() - optimum) / (BOX_HIGH - BOX_LOW)
+    assert np.all(distance <= 0.25), distance
+
+
+def test_same_seed_same_study_on_every_storage(tmp_path):
+    ev = make_evaluator("analytic:coupled", TASK)
+    runs = []
+    for url in (f"sqlite:///{tmp_path}/a.db", f"journal://{tmp_path}/a.log"):
+        select(ev, TASK, budget=40, storage=url, seed=5, sampler=SMALL, plan=BatchPlan(10), study_name="s")
+        runs.append(_trials(url, "s"))
+    a, b = runs
+    assert [t.params for t in a] == [t.params for t in b]
+    assert [t.value for t in a] == [t.value for t in b]
+    assert len({tuple(t.params.values()) for t in a}) == 40  # no repeated design
+
+
+def test_wheel_diameter_is_sampled_raw_and_snapped():
+    seen = []
+
+    def evaluator(designs: np.ndarray, seed: int) -> list[EvalResult]:
+        seen.append(designs.copy())
+        return analytic.AnalyticEvaluator("bowl", TASK)(designs, seed)
+
+    storage = optuna.storages.InMemoryStorage()
+    select(evaluator, TASK, budget=60, storage=storage, seed=1, sampler=SMALL, plan=BatchPlan(20), study_name="w")
+    designs = np.concatenate(seen)
+    wheel = designs[:, 3]
+    assert np.all((wheel == 0.0) | ((wheel >= 5.0) & (wheel <= 50.0)))
+    for t in optuna.load_study(study_name="w", storage=storage).trials:
+        raw = t.params["wheel_diameter_mm"]
+        assert t.user_attrs["eval"]["design"][3] == snap_wheel_diameter(raw)
+        assert 0.0 <= raw <= 50.0
+
+
+def test_failed_designs_get_the_penalty_and_the_study_goes_on():
+    def evaluator(designs: np.ndarray, seed: int) -> list[EvalResult]:
+        out = analytic.AnalyticEvaluator("bowl", TASK)(designs, seed)
+        for i in range(0, len(out), 3):
+            out[i] = EvalResult(math.nan, math.nan, 0.0, math.nan, nan=True)
+        if len(out) > 1:
+            out[1] = EvalResult(50.0, 1.0, 0.3, 0.01, fell=True, flags=("flipped",))
+        return out
+
+    storage = optuna.storages.InMemoryStorage()
+    result = select(evaluator, TASK, budget=40, storage=storage, seed=2, sampler=SMALL, plan=BatchPlan(10),
+                    study_name="p")
+    trials = optuna.load_study(study_name="p", storage=storage).trials
+    assert result.n_complete == 40 and all(t.state == TrialState.COMPLETE for t in trials)
+    failed = [t for t in trials if t.user_attrs["failed"]]
+    assert {t.user_attrs["failed"] for t in failed} == {"nan", "fell"}
+    assert all(t.value == TASK.penalty for t in failed)
+    assert result.n_failed_designs == len(failed) and not result.best_is_penalty
+    assert result.best_value < 150.0  # the fallen design's low CoT did not win
+    assert failed[1].user_attrs["eval"]["flags"] == ["flipped"]
+
+
+def test_evaluator_breaking_the_contract_fails_its_trials():
+    storage = optuna.storages.InMemoryStorage()
+    with pytest.raises(EvaluatorError, match="returned 1 results for 20 designs"):
+        select(lambda d, s: [EvalResult(1.0, 1.0, 1.0, 1.0)], TASK, budget=30, storage=storage, sampler=SMALL,
+               study_name="c")
+    trials = optuna.load_study(study_name="c", storage=storage).trials
+    assert trials and all(t.state == TrialState.FAIL for t in trials)
+
+
+def test_argument_refusals():
+    ev = make_evaluator("analytic:bowl", TASK)
+    with pytest.raises(SelectionError, match="budget = 0 is out of range"):
+        select(ev, TASK, budget=0, storage="memory://")
+    with pytest.raises(SelectionError, match="seed = -1"):
+        select(ev, TASK, budget=5, storage="memory://", seed=-1)
+
+
+# ----- resume --------------------------------------------------------------------------------
+
+
+def test_sqlite_study_resumes_exactly(tmp_path):
+    url = f"sqlite:///{tmp_path}/resume.db"
+    ev = make_evaluator("analytic:bowl", TASK)
+    kwargs = dict(storage=url, seed=4, sampler=SMALL, plan=BatchPlan(10), policy="analytic:bowl")
+    first = select(ev, TASK, budget=30, **kwargs)
+    before = {t.number: (t.params, t.value) for t in _trials(url, first.study_name)}
+    second = select(ev, TASK, budget=50, **kwargs)
+    trials = _trials(url, second.study_name)
+    assert second.session_trials == 20 and second.n_complete == 50
+    assert [t.state for t in trials] == [TrialState.COMPLETE] * 50
+    assert {t.number: (t.params, t.value) for t in trials if t.number < 30} == before
+    assert select(ev, TASK, budget=50, **kwargs).session_trials == 0  # budget already reached
+    with pytest.raises(StudyMismatchError, match="task = 'task1', not 'task2'"):
+        select(ev, load_task("task2"), budget=60, study_name=first.study_name, **kwargs)
+
+
+@pytest.mark.parametrize("kind", ["sqlite", "journal"])
+def test_killed_worker_loses_nothing_and_counts_nothing_twice(tmp_path, kind):
+    url, study, policy = _url(kind, tmp_path), "kill", "analytic:bowl:0.4"
+    proc = _worker(url, study, policy, budget=60)
+    deadline = time.monotonic() + 60
+    while True:
+        assert proc.poll() is None, proc.stderr.read()
+        assert time.monotonic() < deadline, "the worker made no progress"
+        try:
+            trials = _trials(url, study)
+        except KeyError:  # study not created yet
+            trials = []
+        running = [t for t in trials if t.state == TrialState.RUNNING]
+        # Kill mid-batch, once the batch is asked: a kill while the worker writes would leave
+        # the journal's file lock behind, which Optuna breaks only after its 30 s grace period.
+        if sum(t.state == TrialState.COMPLETE for t in trials) >= 20 and len(running) == 10 and all(
+                t.params for t in running):
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    killed = _trials(url, study)
+    done = {t.number: (t.params, t.value) for t in killed if t.state == TrialState.COMPLETE}
+    running = {t.number: t.params for t in killed if t.state == TrialState.RUNNING}
+    assert any(running.values())
+
+    result = select(make_evaluator("analytic:bowl", TASK), TASK, budget=60, storage=url, study_name=study,
+                    sampler=SMALL, plan=BatchPlan(10), policy=policy)
+    trials = _trials(url, study)
+    complete = [t for t in trials if t.state == TrialState.COMPLETE]
+    assert result.n_complete == len(complete) == 60
+    assert {t.number: (t.params, t.value) for t in complete if t.number in done} == done
+    for number in running:  # the dead worker's trials were failed, and retried once each
+        assert trials[number].state == TrialState.FAIL
+        assert trials[number].user_attrs["stale"].startswith("dead_worker")
+    retries = [t for t in complete if "retry_of" in t.user_attrs]
+    assert sorted(t.user_attrs["retry_of"] for t in retries) == sorted(n for n, p in running.items() if p)
+    assert all(t.params == running[t.user_attrs["retry_of"]] for t in retries)
+
+
+@pytest.mark.parametrize("kind", STORAGES)
+def test_two_workers_share_one_budget(tmp_path, kind):
+    url, study = _url(kind, tmp_path), f"two-{uuid.uuid4().hex[:8]}"
+    procs = [_worker(url, study, "analytic:coupled:0.15", budget=50) for _ in range(2)]
+    outs = [p.communicate(timeout=120) for p in procs]
+    for p, (out, err) in zip(procs, outs):
+        assert p.returncode == 0, err
+        assert json.loads(out)["complete"] == 50
+    trials = _trials(url, study)
+    complete = [t for t in trials if t.state == TrialState.COMPLETE]
+    assert len(complete) == 50
+    numbers = [t.number for t in trials]
+    assert len(numbers) == len(set(numbers))
+    assert len({tuple(t.params.values()) for t in complete}) == 50  # no design proposed twice
+    assert len({t.user_attrs["worker"]["pid"] for t in complete}) == 2  # both took part
+    assert sum(json.loads(o)["session"] for o, _ in outs) == 50
+    assert all(t.user_attrs.get("over_budget") for t in trials if t.state == TrialState.FAIL)
+    if kind == "postgres":
+        optuna.delete_study(study_name=study, storage=url)
+
+
+@pytest.mark.filterwarnings("ignore:Heartbeat of storage is supposed")
+@pytest.mark.parametrize("kind", ["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)])
+def test_stale_heartbeat_of_another_machine_is_failed_and_retried(tmp_path, kind):
+    url = _url(kind, tmp_path)
+    handle = open_storage(url, heartbeat_interval=1, grace_period=1, stale_callback=workers.retry_callback(1))
+    name = f"hb-{uuid.uuid4().hex[:8]}"
+    study = optuna.create_study(storage=handle.storage, study_name=name)
+    other = workers.WorkerIdentity("elsewhere", "boot", 1, "1")
+    trial = study.ask({"x": optuna.distributions.FloatDistribution(0, 1)})
+    trial.set_user_attr("worker", other.as_attr())
+    handle.storage.record_heartbeat(trial._trial_id)
+    me = workers.WorkerIdentity.current()
+    assert workers.reclaim_stale(study, me, heartbeat=True) == []  # fresh beat, other host: alive
+    time.sleep(2.5)
+    workers.reclaim_stale(study, me, heartbeat=True)
+    trials = study.get_trials()
+    assert trials[0].state == TrialState.FAIL
+    assert trials[1].state == TrialState.WAITING and trials[1].user_attrs["retry_of"] == 0
+    assert trials[1].params == {} and trials[1].system_attrs["fixed_params"] == trials[0].params
+    if kind == "postgres":
+        optuna.delete_study(study_name=name, storage=url)
+
+
+def test_over_budget_trials_are_dropped_unevaluated():
+    study = optuna.create_study()
+    me = workers.WorkerIdentity.current()
+    first = loop._ask_batch(study, 10, me, budget=10, config=SMALL, seed=0)
+    second = loop._ask_batch(study, 10, me, budget=10, config=SMALL, seed=0)  # a racing worker's ask
+    assert len(first) == 10 and second == []
+    failed = study.get_trials(states=(TrialState.FAIL,))
+    assert len(failed) == 10 and all(t.user_attrs["over_budget"] for t in failed)
+
+
+def test_worker_identity_liveness():
+    me = workers.WorkerIdentity.current()
+    assert me.is_alive() and me.same_machine(me)
+    proc = subprocess.Popen([sys.executable, "-c", "pass"])
+    while workers._proc_stat(proc.pid) and workers._proc_stat(proc.pid)[0] != "Z":
+        time.sleep(0.01)
+    ghost = workers.WorkerIdentity(me.host, me.boot_id, proc.pid, "")
+    assert not ghost.is_alive()  # a zombie is dead
+    proc.wait()
+    assert not ghost.is_alive()
+    assert not workers.WorkerIdentity(me.host, me.boot_id, me.pid, "1").is_alive()  # pid reused
+
+
+# ----- storages and evaluators ----------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "url, match",
+    [
+        ("foo.db", "unknown scheme.*did you mean sqlite:///foo.db"),
+        ("redis://localhost", "unknown scheme 'redis'"),
+        ("journal://", "names no file"),
+        ("sqlite:////proc/nope/study.db", "cannot open storage"),
+        ("postgresql+psycopg2://user:hunter2@127.0.0.1:1/db", r"cannot open storage .*user:\*\*\*@127\.0\.0\.1"),
+    ],
+)
+def test_bad_storage_urls_are_refused(url, match):
+    with pytest.raises(StorageError, match=match) as info:
+        open_storage(url)
+    assert "hunter2" not in str(info.value)
+
+
+def test_evaluator_specs(tmp_path):
+    ev = make_evaluator("analytic:hazard:0.01", TASK)
+    assert ev.delay_s == 0.01
+    r = ev(np.array([[1.25, 0.75, 1.0, 20.0, 5.0], [1.0, 1.0, 1.0, 48.0, 9.5]]), 0)
+    assert r[0].fell and not r[0].nan and r[1].nan
+    for spec, match in [("analytic:nope", "unknown analytic objective"), ("analytic:bowl:x", "not a number"),
+                        ("grpc:foo", "unknown policy scheme"), (str(tmp_path / "none"), "does not exist"),
+                        (str(tmp_path), "no MJX evaluator is installed")]:
+        with pytest.raises(EvaluatorError, match=match):
+            make_evaluator(spec, TASK)
+    register_evaluator(evaluators.DIRECTORY_SCHEME, lambda path, task: ("built", path))
+    try:
+        assert make_evaluator(str(tmp_path), TASK) == ("built", str(tmp_path))
+    finally:
+        evaluators._FACTORIES.pop(evaluators.DIRECTORY_SCHEME)
+
+
+# ----- CLI -----------------------------------------------------------------------------------
+
+
+def _cli() -> typer.Typer:
+    from codesign.cli import select_cmds
+
+    app = typer.Typer(add_completion=False, pretty_exceptions_enable=False)
+
+    @app.callback()
+    def main() -> None:
+        """dogger"""
+
+    select_cmds.register(app)
+    return app
+
+
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        (["--trials", "0"], "--trials = 0 is out of range"),
+        (["--batch", "-3"], "--batch = -3 is out of range"),
+        (["--seed", "-1"], "--seed = -1 is out of range"),
+        (["--task", "task9"], "unknown task 'task9'"),
+        (["--policy", "analytic:nope"], "unknown analytic objective 'nope'"),
+        (["--storage", "mysql+nodriver://x/y"], "cannot open storage"),
+        (["--storage", "study.db"], "unknown scheme"),
+    ],
+)
+def test_cli_refusals(tmp_path, args, match):
+    options = {"--policy": "analytic:bowl", "--task": "task1", "--storage": f"sqlite:///{tmp_path}/c.db"}
+    options.update(zip(args[::2], args[1::2]))
+    result = CliRunner().invoke(_cli(), ["select"] + [x for pair in options.items() for x in pair])
+    assert result.exit_code == 2, result.output
+    assert match in " ".join(result.output.split())
+    assert not (tmp_path / "c.db").exists()  # refused before any work
+
+
+def test_cli_runs_and_resumes(tmp_path):
+    url = f"sqlite:///{tmp_path}/cli.db"
+    argv = ["select", "--policy", "analytic:bowl", "--task", "task1", "--trials", "30", "--batch", "10",
+            "--startup-trials", "10", "--storage", url, "--seed", "2", "-q"]
+    first = CliRunner().invoke(_cli(), argv)
+    assert first.exit_code == 0, first.output
+    assert "30 complete trials" in first.output and f"optuna-dashboard {url}" in first.output
+    again = CliRunner().invoke(_cli(), argv[:6] + ["40"] + argv[7:])
+    assert again.exit_code == 0 and "40 complete trials (10 in this run" in " ".join(again.output.split())
