@@ -155,6 +155,24 @@ class ScheduleSource:
         return cls(entries, float(hold))
 
     @classmethod
+    def from_steps(cls, commands: Any, dt: float, bounds: CommandBounds,
+                   source: str = "schedule") -> "ScheduleSource":
+        """From one command per control step (an (N, 3) array of vx, vy, yaw, e.g. a codesign task's
+        `Task.commands(seed)`); runs of equal commands become one entry, the end is N·dt."""
+        rows = [tuple(float(v) for v in row) for row in commands]
+        if not rows or any(len(r) != 3 for r in rows):
+            raise CommandError(f"{source}: needs a non-empty list of (vx, vy, yaw) steps")
+        if not dt > 0:
+            raise CommandError(f"{source}: step dt must be positive, got {dt}")
+        entries: list[ScheduleEntry] = []
+        for i, row in enumerate(rows):
+            if entries and row == entries[-1].command.as_tuple():
+                continue
+            cmd = validate_command(dict(zip(FIELDS, row)), bounds, f"{source}: step {i}")
+            entries.append(ScheduleEntry(i * dt, cmd))
+        return cls(entries, hold_s=len(rows) * dt - entries[-1].t)
+
+    @classmethod
     def from_file(cls, path: str | Path, bounds: CommandBounds) -> "ScheduleSource":
         p = Path(path)
         try:

@@ -8,6 +8,7 @@ import dataclasses
 import itertools
 import logging
 import os
+from pathlib import Path
 from typing import Any, Callable
 
 import can
@@ -142,14 +143,24 @@ class SimReport:
 
 
 def simulate(bundle: Bundle, commands: CommandSource, seconds: float | None = None, *,
-             telemetry: Telemetry | None = None, plant: Plant | None = None) -> SimReport:
-    """Run the bundle's policy in the real runtime against the MuJoCo model of its design."""
+             telemetry: Telemetry | None = None, plant: Plant | None = None,
+             model_path: Path | None = None) -> SimReport:
+    """Run the bundle's policy in the real runtime against the MuJoCo model of its design.
+
+    Args:
+      bundle: a loaded bundle.
+      commands: the velocity commands (a schedule ends the run when it runs out).
+      seconds: simulated time limit (None: until the schedule ends).
+      telemetry: where samples go.
+      plant: the physics (default: MuJoCo on `model_path`).
+      model_path: the MJCF (default: the bundle's model.file).
+    """
     config = bundle.config
     if plant is None:
         from robot.mujoco_plant import MujocoPlant
 
         m = config.model
-        plant = MujocoPlant(bundle.model_path, m.actuators, imu_quat_sensor=m.imu_quat_sensor,
+        plant = MujocoPlant(model_path or bundle.model_path, m.actuators, imu_quat_sensor=m.imu_quat_sensor,
                             imu_gyro_sensor=m.imu_gyro_sensor, torso_body=m.torso_body,
                             power=config.power_model)
     setup = build_emulated(config, plant, commands, telemetry=telemetry)

@@ -18,6 +18,8 @@ from codesign.cli._common import console, err_console, fail, refusals
 
 
 _CAN_HELP = "four channels FL,FR,RL,RR, e.g. can0,can1,can2,can3"
+_SCHEDULE_HELP = ("velocity commands: a TOML [[schedule]] file (t, vx, vy, yaw), a task file "
+                  "(codesign/tasks/*.toml) or a built-in task name (task1, task2)")
 
 
 def _load(bundle: Path):
@@ -117,13 +119,44 @@ class _NullCommands:
         return False
 
 
-def _command_source(cfg, clock, schedule: Optional[Path], tcp: Optional[int]):
-    from robot.commands import ScheduleSource, TcpCommandSource
+def _is_task(schedule: str) -> bool:
+    """A codesign task (built-in name, or a TOML with a [commands] table) rather than a [[schedule]]."""
+    import tomllib
+
+    from codesign.task import BUILTIN_TASKS
+
+    if schedule in BUILTIN_TASKS:
+        return True
+    path = Path(schedule)
+    if path.suffix != ".toml" or not path.is_file():
+        return False
+    try:
+        data = tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError):
+        return False
+    return isinstance(data.get("commands"), dict) or "episode_steps" in data
+
+
+def _schedule_source(schedule: str, cfg, seed: int):
+    """(command source, task or None) from a [[schedule]] file, a task file or a built-in task name."""
+    from robot.commands import ScheduleSource
+
+    if not _is_task(schedule):
+        return ScheduleSource.from_file(schedule, cfg.command_bounds), None
+    from codesign.task import load_task
+
+    task = load_task(schedule)
+    source = ScheduleSource.from_steps(task.commands(seed), task.control_dt, cfg.command_bounds, task.name)
+    return source, task
+
+
+def _command_source(cfg, clock, schedule: Optional[str], tcp: Optional[int], seed: int = 0):
+    from robot.commands import TcpCommandSource
 
     if (schedule is None) == (tcp is None):
         fail("give exactly one of --schedule FILE or --tcp PORT")
     if schedule is not None:
-        return ScheduleSource.from_file(schedule, cfg.command_bounds)
+        return _schedule_source(schedule, cfg, seed)[0]
     c = cfg.commands
     return TcpCommandSource(cfg.command_bounds, c.timeout_s, clock, host="0.0.0.0", port=tcp,
                             first_message_s=c.first_message_s)
@@ -133,8 +166,9 @@ def run(
     bundle: Path = typer.Argument(..., help="bundle directory"),
     can_channels: str = typer.Option(..., "--can", help=_CAN_HELP),
     interface: str = typer.Option("socketcan", help="python-can interface of the leg buses"),
-    schedule: Optional[Path] = typer.Option(None, help="TOML schedule of velocity commands"),
+    schedule: Optional[str] = typer.Option(None, help=_SCHEDULE_HELP),
     tcp: Optional[int] = typer.Option(None, help="take JSON-line velocity commands on this TCP port"),
+    seed: int = typer.Option(0, help="seed of a task's random commands"),
     seconds: Optional[float] = typer.Option(None, help="stop after this many seconds"),
     telemetry_port: Optional[int] = typer.Option(None, help="telemetry TCP port (default deploy.toml)"),
     telemetry_file: Optional[Path] = typer.Option(None, help="also append telemetry to this JSON-lines file"),
@@ -156,7 +190,7 @@ def run(
         channels = parse_channels(can_channels)
         legs = open_legs(cfg, channels, interface)  # every bus opens before any motor is enabled
         clock = RealClock()
-        commands = _command_source(cfg, clock, schedule, tcp)
+        commands = _command_source(cfg, clock, schedule, tcp, seed)
         imu = open_imu(cfg)
         sinks = [TcpTelemetrySink("0.0.0.0", telemetry_port or cfg.telemetry.port)]
         if telemetry_file is not None:
@@ -177,6 +211,23 @@ def run(
         raise typer.Exit(1)
 
 
+def _sim_model(b, model: Optional[str], task) -> Path:
+    """The MJCF to simulate: --model, else the payload scene for a payload task, else model.file."""
+    if model is not None:
+        path = b.root / model
+        if not path.is_file():
+            fail(f"--model {model}: no such file in {b.root}")
+        return path
+    payload = b.root / "model" / "scene_payload.xml"
+    if task is not None and task.payload_kg > 0:
+        if payload.is_file():
+            console.print(f"task {task.name} carries {task.payload_kg:g} kg: simulating {payload.name}")
+            return payload
+        err_console.print(f"warning: task {task.name} carries {task.payload_kg:g} kg but the bundle has no "
+                          "model/scene_payload.xml; simulating without payload")
+    return b.model_path
+
+
 def _print_run(report) -> None:
     console.print(f"ticks {report.ticks}, {report.duration_s:.2f} s, loop p50 {report.loop_ms_p50:.2f} ms, "
                   f"p99 {report.loop_ms_p99:.2f} ms, overruns {report.overruns}, "
@@ -187,26 +238,29 @@ def _print_run(report) -> None:
 
 def sim(
     bundle: Path = typer.Argument(..., help="bundle directory"),
-    schedule: Path = typer.Option(..., help="TOML schedule ([[schedule]] entries t, vx, vy, yaw)"),
+    schedule: str = typer.Option(..., help=_SCHEDULE_HELP),
     seconds: Optional[float] = typer.Option(None, help="simulated seconds (default: the schedule's length)"),
+    seed: int = typer.Option(0, help="seed of a task's random commands"),
+    model: Optional[str] = typer.Option(None, help="MJCF in the bundle to simulate (default deploy.toml "
+                                        "model.file; model/scene_payload.xml for a payload task)"),
     as_json: bool = typer.Option(False, "--json", help="print the report as JSON"),
     telemetry_file: Optional[Path] = typer.Option(None, help="write telemetry (JSON lines) to this file"),
 ) -> None:
     """Run the real runtime against emulated motors on the bundle's MuJoCo model; report CoT."""
-    from robot.commands import ScheduleSource
     from robot.sim import simulate
     from robot.telemetry import FileSink, Telemetry
 
     with refusals():
         b = _load(bundle)
         cfg = b.config
-        commands = ScheduleSource.from_file(schedule, cfg.command_bounds)
+        commands, task = _schedule_source(schedule, cfg, seed)
+        model_path = _sim_model(b, model, task)
         telemetry = None
         if telemetry_file is not None:
             telemetry = Telemetry([FileSink(telemetry_file)], cfg.telemetry.rate_hz, cfg.telemetry.batch_s)
         if seconds is not None and not seconds > 0:
             fail(f"--seconds must be positive, got {seconds}")
-        report = simulate(b, commands, seconds, telemetry=telemetry)
+        report = simulate(b, commands, seconds, telemetry=telemetry, model_path=model_path)
     if as_json:
         typer.echo(json.dumps(report.to_dict(), indent=2, default=str))
     else:

@@ -70,6 +70,18 @@ def test_sim_reports_distance_energy_cot_and_timing(make_bundle, tmp_path):
     assert has(text.output, "simulated 0.50 s")
 
 
+def test_sim_takes_a_codesign_task(make_bundle):
+    pytest.importorskip("codesign.task")
+    result = runner.invoke(app, ["robot", "sim", str(make_bundle()), "--schedule", "task1", "--seconds", "0.6",
+                                 "--json"])
+    assert result.exit_code == 0, result.output
+    report = json.loads(result.output)
+    assert report["seconds"] == pytest.approx(0.6) and report["run"]["ticks"] == 30
+    result = runner.invoke(app, ["robot", "sim", str(make_bundle("b2")), "--schedule", "task2", "--seconds", "0.2"])
+    assert result.exit_code == 0, result.output
+    assert has(result.output, "task task2 carries 2 kg")  # the test bundle has no payload scene
+
+
 def test_sim_refuses_a_bad_schedule(make_bundle, tmp_path):
     sched = tmp_path / "s.toml"
     sched.write_text(SCHEDULE.replace("vx = 0.2", "vx = 2.0"))

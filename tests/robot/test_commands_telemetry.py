@@ -135,3 +135,14 @@ def test_telemetry_tcp_client_receives_json_lines():
         assert lines[1]["t"] == pytest.approx(0.04)
     finally:
         sink.close()
+
+
+def test_schedule_from_steps_compresses_runs_and_checks_bounds():
+    steps = [(0.5, 0.0, 0.0)] * 750 + [(0.0, 0.0, 0.0)] * 750 + [(0.5, 0.0, 0.0)] * 750
+    s = ScheduleSource.from_steps(steps, 0.02, B, "task1")
+    assert [e.t for e in s.entries] == pytest.approx([0.0, 15.0, 30.0])
+    assert s.end_s == pytest.approx(45.0)
+    s.start(0.0)
+    assert s.current(14.99).vx == 0.5 and s.current(15.0).vx == 0.0 and not s.finished(44.9)
+    with pytest.raises(CommandError, match="task1: step 2: vx = 0.9 outside"):
+        ScheduleSource.from_steps([(0, 0, 0), (0, 0, 0), (0.9, 0, 0)], 0.02, B, "task1")

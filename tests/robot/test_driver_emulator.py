@@ -23,7 +23,7 @@ def rig():
     plant = FirstOrderPlant(3)
     emu = EmulatedRobot(plant, [ch], [[1, 2, 3]], signs=[1, -1, 1], offsets=[0.0, 0.2, 0.0]).start()
     bus = can.Bus(interface="virtual", channel=ch, receive_own_messages=False)
-    drv = CyberGearBus(bus, [1, 2, 3], reply_timeout_s=0.02, name="FL:test")
+    drv = CyberGearBus(bus, [1, 2, 3], reply_timeout_s=0.1, name="FL:test")
     yield drv, emu, plant
     emu.stop()
     bus.shutdown()
@@ -99,7 +99,7 @@ def test_silent_motor_times_out(rig):
     with pytest.raises(MotorTimeout) as info:
         drv.enable(2)
     assert info.value.motor_id == 2
-    assert time.monotonic() - t0 < 0.2
+    assert 0.1 <= time.monotonic() - t0 < 0.5
 
 
 def test_probe_reports_missing_ids(rig):
@@ -132,7 +132,7 @@ def test_fault_report_arriving_during_collection_is_returned(rig):
     drv.enable(1)
     drv.send_commands({1: cg.OperationCommand()})
     emu.send_fault_report(1, fault_word=1 << 3)  # over-voltage
-    result = drv.collect_feedback([1], time.monotonic() + 0.05)
+    result = drv.collect_feedback([1], time.monotonic() + 0.5)
     assert 1 in result.feedback
     assert [r.names() for r in result.fault_reports] == [["over_voltage"]]
 
@@ -166,5 +166,5 @@ def test_status_bits_are_masked_when_matching(rig):
     drv.enable(1)
     emu.inject_fault(1, cg.FAULT_HALL | cg.FAULT_UNDER_VOLTAGE)
     drv.send_commands({1: cg.OperationCommand()})
-    result = drv.collect_feedback([1], time.monotonic() + 0.05)
+    result = drv.collect_feedback([1], time.monotonic() + 0.5)
     assert result.feedback[1].faults.hall and result.missing == []

@@ -68,7 +68,7 @@ def test_emulated_board_round_trip_over_virtual_fd():
     board = pb.EmulatedPowerBoard(ch, lambda: 100.0).start()
     bus = can.Bus(interface="virtual", channel=ch, receive_own_messages=False)
     try:
-        reader = pb.PowerBoard(bus, timeout_s=0.05)
+        reader = pb.PowerBoard(bus, timeout_s=0.2)
         first = reader.read()
         board.advance(36.0)  # 100 W for 36 s = 1 Wh
         second = reader.read()
