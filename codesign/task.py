@@ -286,8 +286,15 @@ class _Schema:
 
     def task(self, data: dict) -> Task:
         top = (
-            "name", "description", "episode_steps", "control_dt", "payload_kg", "friction",
-            "penalty", "commands", "disturbances",
+            "name",
+            "description",
+            "episode_steps",
+            "control_dt",
+            "payload_kg",
+            "friction",
+            "penalty",
+            "commands",
+            "disturbances",
         )
         self.table(data, (), top, required=("name", "episode_steps", "control_dt", "penalty", "commands"))
         steps = self.integer(data["episode_steps"], ("episode_steps",), 1)
@@ -308,7 +315,9 @@ class _Schema:
             source=self.source,
         )
 
-    def commands(self, data: Any, steps: int, dt: float):
+    def commands(
+        self, data: Any, steps: int, dt: float
+    ) -> tuple[tuple[Segment, ...] | None, bool, RandomCommands | None]:
         path = ("commands",)
         self.table(data, path, ("segments", "repeat", "random_commands"))
         if ("segments" in data) == ("random_commands" in data):
@@ -337,7 +346,9 @@ class _Schema:
         if duration <= 0.0:
             raise self.fail(path + ("duration_s",), f"= {duration:g} is out of range; allowed: > 0 s")
         if abs(duration / dt - round(duration / dt)) > 1e-6:
-            raise self.fail(path + ("duration_s",), f"= {duration:g} s is not a multiple of control_dt {dt:g} s")
+            raise self.fail(
+                path + ("duration_s",), f"= {duration:g} s is not a multiple of control_dt {dt:g} s"
+            )
         values = {f: self.number(data[f], path + (f,), *COMMAND_BOUNDS[f]) for f in COMMAND_FIELDS}
         return Segment(duration_s=duration, **values)
 
@@ -371,7 +382,9 @@ class _Schema:
                 *_RANGES["kick_velocity_mps"],
             ),
             push_interval_steps=self.integer(
-                data.get("push_interval_steps", default.push_interval_steps), path + ("push_interval_steps",), 1
+                data.get("push_interval_steps", default.push_interval_steps),
+                path + ("push_interval_steps",),
+                1,
             ),
             observation_noise=self.flag(
                 data.get("observation_noise", default.observation_noise), path + ("observation_noise",)

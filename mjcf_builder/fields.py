@@ -21,7 +21,7 @@ import numpy as np
 from geometry.design import Design
 from mjcf_builder import names
 from mjcf_builder.build import compile_model
-from mjcf_builder.params import ModelParams, check_payload, model_params
+from mjcf_builder.params import ModelParams, TorsoRandomisation, check_payload, model_params
 
 # Set from model_params.
 EXPLICIT_FIELDS = (
@@ -85,14 +85,16 @@ def explicit_fields(m: mujoco.MjModel, p: ModelParams) -> dict[str, np.ndarray]:
     return out
 
 
-def design_fields(designs, *, payload_kg: float = 0.0) -> tuple[dict[str, np.ndarray], dict[str, int]]:
+def design_fields(designs, *, payload_kg: float = 0.0,
+                  torso: "TorsoRandomisation | None" = None) -> tuple[dict[str, np.ndarray], dict[str, int]]:
     """Batched model fields for designs (N, 5) or a list of `Design`.
 
     Returns (fields, in_axes): fields maps MjModel field names to arrays with a leading axis of N;
     in_axes maps the same names to 0. With an mjx.Model `mx`:
     `batched = mx.tree_replace({k: jnp.asarray(v) for k, v in fields.items()})` and
     `jax.vmap(step, in_axes=(mx.tree_replace(dict.fromkeys(fields, 0)) with None elsewhere, ...))`;
-    `codesign.env.model_axes` does exactly that.
+    `mjx_batched` does exactly that. `torso` randomises the torso's mass, inertia and CoM per row
+    (domain randomisation that changes the derived constants, so it belongs here).
     """
     payload_kg = check_payload(payload_kg)
     arr = np.array([d.as_vector() if isinstance(d, Design) else d for d in designs], dtype=np.float64)
@@ -100,7 +102,7 @@ def design_fields(designs, *, payload_kg: float = 0.0) -> tuple[dict[str, np.nda
         raise ValueError(f"designs must have shape (N, 5), got {arr.shape}")
     for row in arr:  # the same refusals as Design (ranges, NaN)
         Design.from_vector(row.tolist())
-    p = model_params(arr, payload_kg=payload_kg)
+    p = model_params(arr, payload_kg=payload_kg, torso=torso)
     m = _copy(nominal_model(payload_kg))
     data = mujoco.MjData(m)
     out = explicit_fields(m, p)

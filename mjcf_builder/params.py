@@ -160,7 +160,24 @@ def _leg_positions(spec: RobotSpec, leg: str, L: LegLengths, n: int) -> dict[str
     }
 
 
-def model_params(designs: np.ndarray, spec: RobotSpec | None = None, payload_kg: float = 0.0) -> ModelParams:
+@dataclasses.dataclass(frozen=True)
+class TorsoRandomisation:
+    """Per-design torso randomisation (thesis Tab. V): mass and inertia factors, CoM offset (m).
+
+    It changes the derived constants MuJoCo computes at qpos0, so it is applied here, with the
+    design, and not as a per-step field change."""
+
+    mass_scale: np.ndarray  # (N,)
+    inertia_scale: np.ndarray  # (N,)
+    com_offset: np.ndarray  # (N, 3)
+
+    def apply(self, i: Inertial) -> Inertial:
+        return Inertial(i.mass * self.mass_scale, i.ipos + self.com_offset, i.iquat,
+                        i.inertia * self.inertia_scale[:, None])
+
+
+def model_params(designs: np.ndarray, spec: RobotSpec | None = None, payload_kg: float = 0.0,
+                 torso: TorsoRandomisation | None = None) -> ModelParams:
     """Every design-dependent model quantity for designs of shape (N, 5)."""
     spec = spec or default_spec()
     bp = batch_parts(designs, spec)
@@ -170,6 +187,8 @@ def model_params(designs: np.ndarray, spec: RobotSpec | None = None, payload_kg:
     body_pos, inertial, geom_pos, geom_size, site_pos, connect, spring, home = {}, {}, {}, {}, {}, {}, {}, {}
     torso_items = [_box(i.mass_kg, i.size_m, i.pos_m, n) for i in spec.masses if i.body == "torso"]
     inertial[names.TORSO] = inertial_of(_add(*torso_items), names.TORSO)
+    if torso is not None:
+        inertial[names.TORSO] = torso.apply(inertial[names.TORSO])
     lever = direction(spec.lever_angle) * spec.crank_radius
     r = bp.designs[:, 3] / 2000.0
     o = bp.designs[:, 4] / 1000.0

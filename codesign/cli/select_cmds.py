@@ -6,11 +6,17 @@ Optuna and the evaluators are imported inside the command.
 
 from __future__ import annotations
 
-from typing import Annotated, Optional
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Annotated, Optional
 
 import typer
 
 from codesign.cli._common import console, err_console, fail, refusals
+
+if TYPE_CHECKING:  # heavy imports stay inside the command
+    from codesign.selection import BatchPlan, SamplerConfig, SelectionResult, StorageHandle
+    from codesign.selection import Progress as SelectionProgress
+    from codesign.task import Task
 
 DEFAULT_STORAGE = "sqlite:///runs/select/study.db"
 
@@ -23,27 +29,44 @@ def _positive(flag: str, value: int) -> None:
 def dashboard_command(storage_url: str) -> str:
     """The optuna-dashboard command that opens a study's storage."""
     if storage_url.startswith("journal://"):
-        return f"optuna-dashboard {storage_url[len('journal://'):]}"
+        return f"optuna-dashboard {storage_url[len('journal://') :]}"
     return f"optuna-dashboard {storage_url}"
 
 
 def select_command(
-    policy: Annotated[str, typer.Option(
-        "--policy", help="policy directory (MJX evaluator), or analytic:NAME[:DELAY_S], a test/demo objective "
-        "(bowl, coupled, hazard)")],
+    policy: Annotated[
+        str,
+        typer.Option(
+            "--policy",
+            help="policy directory (MJX evaluator), or analytic:NAME[:DELAY_S], a test/demo objective "
+            "(bowl, coupled, hazard)",
+        ),
+    ],
     task: Annotated[str, typer.Option("--task", help="task1, task2 or the path of a task .toml")],
-    trials: Annotated[int, typer.Option("--trials", help="COMPLETE trials wanted in the study in all")] = 1000,
+    trials: Annotated[
+        int, typer.Option("--trials", help="COMPLETE trials wanted in the study in all")
+    ] = 1000,
     batch: Annotated[int, typer.Option("--batch", help="designs per round after the start-up trials")] = 20,
-    storage: Annotated[str, typer.Option(
-        "--storage", help="Optuna storage URL: sqlite:///f.db, postgresql+psycopg2://..., journal:///f.log")]
-    = DEFAULT_STORAGE,
+    storage: Annotated[
+        str,
+        typer.Option(
+            "--storage",
+            help="Optuna storage URL: sqlite:///f.db, postgresql+psycopg2://..., journal:///f.log",
+        ),
+    ] = DEFAULT_STORAGE,
     seed: Annotated[int, typer.Option("--seed", help="study seed: evaluation noise/commands and TPE")] = 0,
-    study_name: Annotated[Optional[str], typer.Option(
-        "--study-name", help="default: dogger-<task>-<policy>-seed<seed>")] = None,
-    startup_trials: Annotated[int, typer.Option(
-        "--startup-trials", help="random designs before TPE models (Tab. IX: 100)")] = 100,
-    startup_batch: Annotated[Optional[int], typer.Option(
-        "--startup-batch", help="designs per start-up round (default: all start-up trials at once)")] = None,
+    study_name: Annotated[
+        Optional[str], typer.Option("--study-name", help="default: dogger-<task>-<policy>-seed<seed>")
+    ] = None,
+    startup_trials: Annotated[
+        int, typer.Option("--startup-trials", help="random designs before TPE models (Tab. IX: 100)")
+    ] = 100,
+    startup_batch: Annotated[
+        Optional[int],
+        typer.Option(
+            "--startup-batch", help="designs per start-up round (default: all start-up trials at once)"
+        ),
+    ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress bar")] = False,
 ) -> None:
     """Select the design with the lowest cost of transport for a task (Optuna TPE, Tab. IX).
@@ -61,8 +84,7 @@ def select_command(
         from codesign.task import load_task
 
         loaded = load_task(task)
-        from codesign.selection import BatchPlan, SamplerConfig, make_evaluator, open_storage
-        from codesign.selection import workers
+        from codesign.selection import BatchPlan, SamplerConfig, make_evaluator, open_storage, workers
 
         evaluator = make_evaluator(policy, loaded)
         handle = open_storage(storage, stale_callback=workers.retry_callback(1))
@@ -72,26 +94,48 @@ def select_command(
     _report(result)
 
 
-def _run(evaluator, task, handle, budget, plan, sampler, seed, study_name, policy, quiet):
+def _run(
+    evaluator: Callable,
+    task: Task,
+    handle: StorageHandle,
+    budget: int,
+    plan: BatchPlan,
+    sampler: SamplerConfig,
+    seed: int,
+    study_name: str | None,
+    policy: str,
+    quiet: bool,
+) -> SelectionResult:
+    """Run `select` under a rich progress bar on stderr (started once the study is checked)."""
     import optuna
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from codesign.selection import select
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    kwargs = dict(budget=budget, storage=handle, study_name=study_name, seed=seed, plan=plan,
-                  sampler=sampler, policy=policy)
+    kwargs = dict(
+        budget=budget,
+        storage=handle,
+        study_name=study_name,
+        seed=seed,
+        plan=plan,
+        sampler=sampler,
+        policy=policy,
+    )
     if quiet:
         return select(evaluator, task, **kwargs)
     columns = (
-        TextColumn("[bold]select[/] {task.description}"), BarColumn(), MofNCompleteColumn(),
-        TextColumn("{task.fields[rate]:.1f} trials/s"), TextColumn("best CoT {task.fields[best]}"),
+        TextColumn("[bold]select[/] {task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("{task.fields[rate]:.1f} trials/s"),
+        TextColumn("best CoT {task.fields[best]}"),
         TimeElapsedColumn(),
     )
     bar = Progress(*columns, console=err_console, transient=False)
     tid = bar.add_task(task.name, total=budget, rate=0.0, best="—")
 
-    def on_round(p) -> None:  # the first call comes once the study is open and checked
+    def on_round(p: SelectionProgress) -> None:  # the first call comes once the study is open and checked
         best = f"{p.best_value:.2f} J/m (#{p.best_trial})" if p.best_trial is not None else "—"
         bar.update(tid, completed=min(p.n_complete, budget), rate=p.trials_per_s, best=best)
         bar.start()
@@ -102,14 +146,15 @@ def _run(evaluator, task, handle, budget, plan, sampler, seed, study_name, polic
         bar.stop()
 
 
-def _report(result) -> None:
+def _report(result: SelectionResult) -> None:
     d = result.best_design
     lines = [
         f"study {result.study_name} in {result.storage_url}: {result.n_complete} complete trials "
         f"({result.session_trials} in this run, {result.n_failed_designs} failed designs)",
         f"best trial #{result.best_trial}: CoT {result.best_value:.2f} J/m"
         + ("  [red](every design failed: this is the penalty)[/]" if result.best_is_penalty else ""),
-        "best design: " + ",".join(f"{v:g}" for v in d.as_vector())
+        "best design: "
+        + ",".join(f"{v:g}" for v in d.as_vector())
         + f"  (ø sampled {result.best_params['wheel_diameter_mm']:.2f} mm)",
         f"inspect: {dashboard_command(result.storage_url)}",
     ]

@@ -87,7 +87,7 @@ class AnalyticEvaluator:
         cot = analytic_cot(self.name, x, seed)
         system_j = DEFAULT_POWER_MODEL.system_power_w * self.task.duration_s
         results = []
-        for row, c in zip(x, cot):
+        for row, c in zip(x, cot, strict=False):
             fell = self.name == "hazard" and row[0] > 1.2 and row[1] < 0.8
             nan = self.name == "hazard" and row[3] > 45.0 and row[4] > 9.0
             value = float("nan") if nan else float(c)
@@ -117,7 +117,9 @@ def make_analytic_evaluator(rest: str, task: Task) -> BatchEvaluator:
         try:
             delay = float(delay_text)
         except ValueError:
-            raise EvaluatorError(f"delay {delay_text!r} in --policy analytic:{rest} is not a number") from None
+            raise EvaluatorError(
+                f"delay {delay_text!r} in --policy analytic:{rest} is not a number"
+            ) from None
         if not 0.0 <= delay <= 3600.0:
             raise EvaluatorError(f"delay = {delay:g} s in --policy is out of range; allowed: 0 to 3600 s")
     return AnalyticEvaluator(name=name, task=task, delay_s=delay)

@@ -58,25 +58,44 @@ def pop_waiting(study: optuna.Study, n: int, me: WorkerIdentity, out: list[Asked
 def _running(me: WorkerIdentity, params: dict[str, float]) -> FrozenTrial:
     dists = space.distributions() if params else {}
     return FrozenTrial(
-        number=-1, state=TrialState.RUNNING, value=None, datetime_start=datetime.datetime.now(),
-        datetime_complete=None, params=params, distributions=dists, user_attrs={"worker": me.as_attr()},
-        system_attrs={}, intermediate_values={}, trial_id=-1,
+        number=-1,
+        state=TrialState.RUNNING,
+        value=None,
+        datetime_start=datetime.datetime.now(),
+        datetime_complete=None,
+        params=params,
+        distributions=dists,
+        user_attrs={"worker": me.as_attr()},
+        system_attrs={},
+        intermediate_values={},
+        trial_id=-1,
     )
 
 
 def _copy(trial: FrozenTrial) -> FrozenTrial:
     return FrozenTrial(
-        number=trial.number, state=trial.state, value=None, values=trial.values,
-        datetime_start=trial.datetime_start, datetime_complete=trial.datetime_complete,
-        params=trial.params, distributions=trial.distributions, user_attrs={}, system_attrs={},
-        intermediate_values={}, trial_id=trial._trial_id,
+        number=trial.number,
+        state=trial.state,
+        value=None,
+        values=trial.values,
+        datetime_start=trial.datetime_start,
+        datetime_complete=trial.datetime_complete,
+        params=trial.params,
+        distributions=trial.distributions,
+        user_attrs={},
+        system_attrs={},
+        intermediate_values={},
+        trial_id=trial._trial_id,
     )
 
 
-def propose(study: optuna.Study, n: int, config: SamplerConfig, seed: int, anchor: int) -> list[dict[str, float]]:
+def propose(
+    study: optuna.Study, n: int, config: SamplerConfig, seed: int, anchor: int
+) -> list[dict[str, float]]:
     """n TPE proposals given the study's history, keyed by the batch's anchor trial number."""
     history = [
-        _copy(t) for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.RUNNING))
+        _copy(t)
+        for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.RUNNING))
         if t.params
     ]
     sampler = TrialSeededTPE(config, seed)

@@ -12,8 +12,8 @@ colours of matplotlib's default cycle.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Mapping
 
 import numpy as np
 
@@ -91,13 +91,18 @@ def bar_chart_png(
     colours = design_colours(designs)
     for j, name in enumerate(designs):
         values = [table.changes(metric).get(name, math.nan) for table in series.values()]
-        bars = ax.bar(x + (j - (len(designs) - 1) / 2) * width, values, width, label=name, color=colours[name])
+        bars = ax.bar(
+            x + (j - (len(designs) - 1) / 2) * width, values, width, label=name, color=colours[name]
+        )
         ax.bar_label(bars, labels=[("" if math.isnan(v) else f"{v:+.1f}") for v in values], fontsize=7)
     ax.axhline(0.0, color="black", linewidth=0.8)
+    ax.margins(y=0.12)
     ax.set_xticks(x, list(series))
     baseline = next(iter(series.values())).baseline
     ax.set_ylabel(f"{'CoT' if metric == 'cot' else 'CoT_mech'} change vs {baseline} [%]")
-    ax.set_title(title or f"Relative {'CoT' if metric == 'cot' else 'CoT_mech'} change compared to {baseline}")
+    ax.set_title(
+        title or f"Relative {'CoT' if metric == 'cot' else 'CoT_mech'} change compared to {baseline}"
+    )
     ax.legend(fontsize=8)
     out = _save(fig, path)
     plt.close(fig)
@@ -127,14 +132,15 @@ def radar_chart_png(designs: Mapping[str, Design], path: str | Path, *, title: s
     closed = np.append(angles, angles[0])
     fig, ax = plt.subplots(figsize=(4.2, 4.2), subplot_kw={"projection": "polar"})
     colours = design_colours(list(designs))
-    for name, design in designs.items():
+    for k, (name, design) in enumerate(designs.items()):
         if not isinstance(design, Design):
             raise ReportError(f"radar_chart_png: {name!r} is a {type(design).__name__}, not a Design")
         colour = colours[name]
         values = np.append(normalised(design), normalised(design)[0])
-        ax.plot(closed, values, color=colour, linewidth=1.6, label=name)
+        width = max(1.2, 3.4 - 0.6 * k)  # earlier designs drawn wider, so coinciding edges stay visible
+        ax.plot(closed, values, color=colour, linewidth=width, label=name)
         ax.fill(closed, values, color=colour, alpha=0.12)
-    labels = [f"{SYMBOLS[f]}\n[{lo:g}, {hi:g}]" for f, lo, hi in zip(FIELDS, BOX_LOW, BOX_HIGH)]
+    labels = [f"{SYMBOLS[f]}\n[{lo:g}, {hi:g}]" for f, lo, hi in zip(FIELDS, BOX_LOW, BOX_HIGH, strict=False)]
     ax.set_xticks(angles, labels, fontsize=8)
     ax.set_ylim(0.0, 1.0)
     ax.set_yticks([0.25, 0.5, 0.75, 1.0], ["", "", "", ""])

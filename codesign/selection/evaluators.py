@@ -9,8 +9,8 @@ itself under `DIRECTORY_SCHEME` and receives the directory:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 from codesign.selection.analytic import make_analytic_evaluator
 from codesign.selection.errors import EvaluatorError
@@ -51,7 +51,9 @@ def make_evaluator(spec: str, task: Task) -> BatchEvaluator:
             f"{', '.join(s + ':' for s in known_schemes() if s != DIRECTORY_SCHEME)} or a policy directory"
         )
     if not path.is_dir():
-        raise EvaluatorError(f"policy directory {spec!r} does not exist; or use analytic:NAME for a test objective")
+        raise EvaluatorError(
+            f"policy directory {spec!r} does not exist; or use analytic:NAME for a test objective"
+        )
     if DIRECTORY_SCHEME not in _FACTORIES:
         raise EvaluatorError(
             f"{spec!r} is a policy directory, but no MJX evaluator is installed in this build; "

@@ -13,8 +13,9 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+import re
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 import optuna
@@ -56,12 +57,12 @@ class BatchPlan:
             _positive_int("startup_batch", self.startup_batch)
 
     @classmethod
-    def thesis(cls) -> "BatchPlan":
+    def thesis(cls) -> BatchPlan:
         """100 start-up designs at once, then batches of 20 (Sec. III-D2, Tab. IX)."""
         return cls(batch_size=20)
 
     @classmethod
-    def large(cls, batch_size: int = 100) -> "BatchPlan":
+    def large(cls, batch_size: int = 100) -> BatchPlan:
         """For the GPU: one episode of 1000 designs costs only 1.4x one of 20 (FINDINGS.md)."""
         return cls(batch_size=batch_size)
 
@@ -143,7 +144,7 @@ def _open_study(
         sampler=TrialSeededTPE(sampler, seed),
         load_if_exists=True,
     )
-    if study._is_multi_objective() or study.direction != optuna.study.StudyDirection.MINIMIZE:
+    if study.directions != [optuna.study.StudyDirection.MINIMIZE]:
         raise StudyMismatchError(f"study {name!r} in {handle.url} is not a single-objective minimisation")
     stored = study.user_attrs
     for key in ("task", "task_digest", "seed", "policy"):
@@ -153,7 +154,12 @@ def _open_study(
                 f"not {attrs[key]!r}; give another --study-name to start a new study"
             )
     if "sampler" in stored and stored["sampler"] != attrs["sampler"]:
-        log.warning("study %r was started with sampler %s; continuing with %s", name, stored["sampler"], attrs["sampler"])
+        log.warning(
+            "study %r was started with sampler %s; continuing with %s",
+            name,
+            stored["sampler"],
+            attrs["sampler"],
+        )
     for key, value in attrs.items():
         if key not in stored:
             study.set_user_attr(key, value)
@@ -161,7 +167,8 @@ def _open_study(
 
 
 def default_study_name(task: Task, policy: str, seed: int) -> str:
-    return f"dogger-{task.name}-{policy}-seed{seed}"
+    """`dogger-<task>-<policy>-seed<seed>`, the policy's path separators made underscores."""
+    return f"dogger-{task.name}-{re.sub(r'[^A-Za-z0-9_.:-]+', '_', policy).strip('_')}-seed{seed}"
 
 
 def _ask_batch(
@@ -195,8 +202,11 @@ def _drop_over_budget(study: optuna.Study, asked: list[asking.Asked], budget: in
     for a in asked:
         a.number = numbers.get(a.trial_id, a.number)
     if over:
-        log.info("trials %s are past the budget of %d (another worker asked first): dropped",
-                 sorted(numbers.get(i, -1) for i in over), budget)
+        log.info(
+            "trials %s are past the budget of %d (another worker asked first): dropped",
+            sorted(numbers.get(i, -1) for i in over),
+            budget,
+        )
         _fail(study, [a for a in asked if a.trial_id in over], "over_budget", "true")
     return [a for a in asked if a.trial_id not in over]
 
@@ -208,7 +218,7 @@ def _tell_batch(
     kept = {a.trial_id for a in _drop_over_budget(study, asked, budget)}
     storage = study._storage
     told = 0
-    for a, result in zip(asked, results):
+    for a, result in zip(asked, results, strict=False):
         if a.trial_id not in kept:
             continue
         value, reason = objective_value(result, penalty)
@@ -219,7 +229,9 @@ def _tell_batch(
             storage.set_trial_state_values(a.trial_id, TrialState.COMPLETE, [value])
             told += 1
         except optuna.exceptions.UpdateFinishedTrialError:
-            log.warning("trial %d was failed by another worker before its tell; its result is dropped", a.number)
+            log.warning(
+                "trial %d was failed by another worker before its tell; its result is dropped", a.number
+            )
         if not reason and value > penalty:
             log.warning("trial %d: CoT %.1f J/m is above the task penalty %.1f", a.number, value, penalty)
     return told
@@ -242,7 +254,7 @@ def select(
     task: Task,
     *,
     budget: int,
-    storage: object = "sqlite:///runs/select/study.db",
+    storage: str | StorageHandle | optuna.storages.BaseStorage = "sqlite:///runs/select/study.db",
     study_name: str | None = None,
     seed: int = 0,
     plan: BatchPlan | None = None,
@@ -289,8 +301,13 @@ def select(
         raise SelectionError(f"max_retries = {max_retries!r} is out of range; allowed: an integer >= 0")
     plan = plan or BatchPlan.thesis()
     sampler = sampler or SamplerConfig()
-    handle = storage if isinstance(storage, StorageHandle) else open_storage(
-        storage, stale_callback=workers.retry_callback(max_retries)  # type: ignore[arg-type]
+    handle = (
+        storage
+        if isinstance(storage, StorageHandle)
+        else open_storage(
+            storage,
+            stale_callback=workers.retry_callback(max_retries),  # type: ignore[arg-type]
+        )
     )
     name = study_name or default_study_name(task, policy, seed)
     study = _open_study(handle, name, seed, sampler, _study_attrs(task, seed, policy, sampler))
@@ -299,7 +316,10 @@ def select(
     _emit(progress, study, budget, start, session)
     while True:
         workers.reclaim_stale(
-            study, me, max_retries=max_retries, orphan_after_s=orphan_after_s,
+            study,
+            me,
+            max_retries=max_retries,
+            orphan_after_s=orphan_after_s,
             heartbeat=handle.heartbeat_interval is not None,
         )
         c = workers.counts(study)
@@ -317,8 +337,15 @@ def select(
 
 
 def _round(
-    study: optuna.Study, handle: StorageHandle, evaluator: BatchEvaluator, task: Task, n: int,
-    me: workers.WorkerIdentity, budget: int, sampler: SamplerConfig, seed: int,
+    study: optuna.Study,
+    handle: StorageHandle,
+    evaluator: BatchEvaluator,
+    task: Task,
+    n: int,
+    me: workers.WorkerIdentity,
+    budget: int,
+    sampler: SamplerConfig,
+    seed: int,
 ) -> int:
     """Ask, evaluate and tell one batch; returns the trials completed."""
     asked = _ask_batch(study, n, me, budget, sampler, seed)
@@ -333,22 +360,33 @@ def _round(
     return _tell_batch(study, asked, results, task.penalty, budget)
 
 
-def _emit(progress: Callable[[Progress], None] | None, study: optuna.Study, budget: int, start: float,
-          session: int) -> None:
+def _emit(
+    progress: Callable[[Progress], None] | None, study: optuna.Study, budget: int, start: float, session: int
+) -> None:
     if progress is None:
         return
     best, failed = _best(study)
-    progress(Progress(
-        n_complete=workers.counts(study).complete, budget=budget,
-        best_value=best.value if best else math.nan, best_trial=best.number if best else None,
-        n_failed_designs=failed, elapsed_s=time.monotonic() - start, session_trials=session,
-    ))
+    progress(
+        Progress(
+            n_complete=workers.counts(study).complete,
+            budget=budget,
+            best_value=best.value if best else math.nan,
+            best_trial=best.number if best else None,
+            n_failed_designs=failed,
+            elapsed_s=time.monotonic() - start,
+            session_trials=session,
+        )
+    )
 
 
-def _result(study: optuna.Study, handle: StorageHandle, name: str, session: int, elapsed: float) -> SelectionResult:
+def _result(
+    study: optuna.Study, handle: StorageHandle, name: str, session: int, elapsed: float
+) -> SelectionResult:
     best, failed = _best(study)
     if best is None:
-        raise SelectionError(f"study {name!r} in {handle.url} has no complete trial (other workers still running?)")
+        raise SelectionError(
+            f"study {name!r} in {handle.url} has no complete trial (other workers still running?)"
+        )
     complete = workers.counts(study).complete
     return SelectionResult(
         study_name=name,

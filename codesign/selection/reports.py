@@ -15,8 +15,10 @@ import csv
 import dataclasses
 import io
 import math
-from typing import Mapping, Protocol, Sequence
+from collections.abc import Mapping, Sequence
+from typing import Protocol
 
+from rich.markup import escape
 from rich.table import Table
 
 from codesign.selection.errors import ReportError
@@ -32,8 +34,13 @@ METRICS: tuple[tuple[str, str, str], ...] = (
     ("cot_change_pct", "CoT vs {base} [%]", "{:+.1f}"),
     ("cot_mech_change_pct", "CoT_mech vs {base} [%]", "{:+.1f}"),
 )
-_UNITS = {"thigh_scale": "[-]", "shank_scale": "[-]", "foot_scale": "[-]", "wheel_diameter_mm": "[mm]",
-          "spring_offset_mm": "[mm]"}
+_UNITS = {
+    "thigh_scale": "[-]",
+    "shank_scale": "[-]",
+    "foot_scale": "[-]",
+    "wheel_diameter_mm": "[mm]",
+    "spring_offset_mm": "[mm]",
+}
 
 
 class EnergyLike(Protocol):
@@ -64,7 +71,9 @@ def _csv(rows: Sequence[dict], keys: Sequence[str]) -> str:
     writer = csv.DictWriter(out, fieldnames=list(keys), lineterminator="\n", extrasaction="ignore")
     writer.writeheader()
     for row in rows:
-        writer.writerow({k: ("" if isinstance(row[k], float) and math.isnan(row[k]) else row[k]) for k in keys})
+        writer.writerow(
+            {k: ("" if isinstance(row[k], float) and math.isnan(row[k]) else row[k]) for k in keys}
+        )
     return out.getvalue()
 
 
@@ -97,12 +106,12 @@ class ComparisonTable:
         ]
 
     def to_rich(self) -> Table:
-        table = Table(title=self.title or None)
+        table = Table(title=escape(self.title) or None)
         table.add_column("Metric")
         for name in self.designs:
-            table.add_column(name, justify="right")
+            table.add_column(escape(name), justify="right")
         for line in self._body():
-            table.add_row(*line)
+            table.add_row(*map(escape, line))
         return table
 
     def to_markdown(self) -> str:
@@ -134,17 +143,19 @@ def comparison_table(
     rows = []
     for name, r in results_by_design.items():
         mech_wh = float(getattr(r, "energy_mech_wh", math.nan))
-        rows.append({
-            "design": name,
-            "distance_m": float(r.distance),
-            "energy_wh": float(r.energy_wh),
-            "energy_mech_wh": mech_wh,
-            "cot": float(r.cot),
-            "cot_mech": float(r.cot_mech),
-            "cot_change_pct": change_pct(float(r.cot), float(base.cot)),
-            "cot_mech_change_pct": change_pct(float(r.cot_mech), float(base.cot_mech)),
-            "failed": bool(getattr(r, "failed", False)),
-        })
+        rows.append(
+            {
+                "design": name,
+                "distance_m": float(r.distance),
+                "energy_wh": float(r.energy_wh),
+                "energy_mech_wh": mech_wh,
+                "cot": float(r.cot),
+                "cot_mech": float(r.cot_mech),
+                "cot_change_pct": change_pct(float(r.cot), float(base.cot)),
+                "cot_mech_change_pct": change_pct(float(r.cot_mech), float(base.cot_mech)),
+                "failed": bool(getattr(r, "failed", False)),
+            }
+        )
     return ComparisonTable(title=title, baseline=baseline, rows=tuple(rows))
 
 
@@ -167,8 +178,11 @@ class ConsistencyTable:
     rows: tuple[dict, ...]
 
     def _header(self) -> list[str]:
-        return ["Design", "seed"] + [f"{SYMBOLS[f]} {_UNITS[f]}" for f in FIELDS] + [
-            "CoT [J/m]", f"vs {self.reference} [%]"]
+        return (
+            ["Design", "seed"]
+            + [f"{SYMBOLS[f]} {_UNITS[f]}" for f in FIELDS]
+            + ["CoT [J/m]", f"vs {self.reference} [%]"]
+        )
 
     def _body(self) -> list[list[str]]:
         return [
@@ -179,11 +193,11 @@ class ConsistencyTable:
         ]
 
     def to_rich(self) -> Table:
-        table = Table(title=self.title or None)
+        table = Table(title=escape(self.title) or None)
         for i, name in enumerate(self._header()):
-            table.add_column(name, justify="left" if i == 0 else "right")
+            table.add_column(escape(name), justify="left" if i == 0 else "right")
         for line in self._body():
-            table.add_row(*line)
+            table.add_row(*map(escape, line))
         return table
 
     def to_markdown(self) -> str:
@@ -215,14 +229,21 @@ def consistency_table(
         raise ReportError(f"reference {reference!r} is not among the entries: {', '.join(labels)}")
     ref_cot = entries[labels.index(reference)].cot
     rows = tuple(
-        {"label": e.label, "seed": e.seed, **e.design.as_dict(), "cot": float(e.cot),
-         "change_pct": change_pct(float(e.cot), float(ref_cot))}
+        {
+            "label": e.label,
+            "seed": e.seed,
+            **e.design.as_dict(),
+            "cot": float(e.cot),
+            "change_pct": change_pct(float(e.cot), float(ref_cot)),
+        }
         for e in entries
     )
     return ConsistencyTable(title=title, reference=reference, rows=rows)
 
 
-def entries_from_results(results_by_seed: Mapping[int, object], *, prefix: str = "d*") -> list[ConsistencyEntry]:
+def entries_from_results(
+    results_by_seed: Mapping[int, object], *, prefix: str = "d*"
+) -> list[ConsistencyEntry]:
     """Consistency entries from `SelectionResult`s keyed by seed (labels `d*_<seed>`)."""
     return [
         ConsistencyEntry(f"{prefix}_{seed}", r.best_design, r.best_value, seed)  # type: ignore[attr-defined]

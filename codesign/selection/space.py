@@ -9,7 +9,7 @@ trial's `design` user attribute holds the snapped vector that was evaluated.
 
 from __future__ import annotations
 
-from typing import Mapping
+from collections.abc import Mapping
 
 import numpy as np
 from optuna.distributions import FloatDistribution
@@ -21,7 +21,10 @@ WHEEL_INDEX = FIELDS.index("wheel_diameter_mm")
 
 def distributions() -> dict[str, FloatDistribution]:
     """One uniform distribution per design field, over the sampling box."""
-    return {f: FloatDistribution(float(lo), float(hi)) for f, lo, hi in zip(FIELDS, BOX_LOW, BOX_HIGH)}
+    return {
+        f: FloatDistribution(float(lo), float(hi))
+        for f, lo, hi in zip(FIELDS, BOX_LOW, BOX_HIGH, strict=False)
+    }
 
 
 def raw_vector(params: Mapping[str, float]) -> np.ndarray:
@@ -43,4 +46,4 @@ def design_of(params: Mapping[str, float]) -> Design:
 
 def params_of(design: Design) -> dict[str, float]:
     """Trial params that evaluate `design` (for enqueueing a known design)."""
-    return dict(zip(FIELDS, design.as_vector().tolist()))
+    return dict(zip(FIELDS, design.as_vector().tolist(), strict=False))

@@ -20,8 +20,8 @@ import logging
 import threading
 import time
 import warnings
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
-from typing import Callable, Iterator, Sequence
 
 import optuna
 from optuna.storages import BaseStorage, InMemoryStorage, JournalStorage, RDBStorage
@@ -57,11 +57,6 @@ class StorageHandle:
     url: str
     kind: str
     heartbeat_interval: int | None = None
-
-    @property
-    def single_machine(self) -> bool:
-        """True when every worker of this storage runs on this machine."""
-        return self.kind in ("sqlite", "journal", "memory")
 
     @contextlib.contextmanager
     def heartbeat(self, trial_ids: Sequence[int]) -> Iterator[None]:
@@ -110,7 +105,9 @@ def _make_parent(path: Path, url: str) -> None:
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise StorageError(f"cannot open storage {url}: cannot create {path.parent}: {exc.strerror}") from None
+        raise StorageError(
+            f"cannot open storage {url}: cannot create {path.parent}: {exc.strerror}"
+        ) from None
 
 
 def _tune_sqlite(storage: RDBStorage) -> None:
@@ -133,7 +130,11 @@ def _tune_sqlite(storage: RDBStorage) -> None:
 
 
 def _open_rdb(
-    url: str, scheme: str, heartbeat_interval: int | None, grace_period: int | None, callback: StaleCallback | None
+    url: str,
+    scheme: str,
+    heartbeat_interval: int | None,
+    grace_period: int | None,
+    callback: StaleCallback | None,
 ) -> StorageHandle:
     shown = redact(url)
     if scheme == "sqlite":
@@ -143,7 +144,9 @@ def _open_rdb(
         engine_kwargs = {"connect_args": {"timeout": SQLITE_BUSY_TIMEOUT_S}}
         kind = "sqlite"
     else:
-        engine_kwargs = {"connect_args": {"connect_timeout": CONNECT_TIMEOUT_S}} if scheme == "postgresql" else {}
+        engine_kwargs = (
+            {"connect_args": {"connect_timeout": CONNECT_TIMEOUT_S}} if scheme == "postgresql" else {}
+        )
         kind = "rdb"
         heartbeat_interval = DEFAULT_HEARTBEAT_S if heartbeat_interval is None else heartbeat_interval
         grace_period = DEFAULT_GRACE_S if grace_period is None else grace_period
@@ -175,13 +178,16 @@ def _open_rdb(
 def _is_creation_race(exc: Exception) -> bool:
     """Two workers creating Optuna's tables in a fresh database at once collide; the loser retries."""
     text = str(exc).lower()
-    return any(word in text for word in ("already exists", "database is locked", "duplicate key"))
+    races = ("already exists", "database is locked", "duplicate key", "unique constraint failed")
+    return any(word in text for word in races)
 
 
 def _open_journal(url: str) -> StorageHandle:
     rest = url[len("journal://") :]
     if not rest or rest == "/":
-        raise StorageError(f"journal URL {url!r} names no file; write journal:///abs/path.log or journal://rel.log")
+        raise StorageError(
+            f"journal URL {url!r} names no file; write journal:///abs/path.log or journal://rel.log"
+        )
     path = Path(rest)
     _make_parent(path, url)
     try:
@@ -218,7 +224,11 @@ def open_storage(
     url = url.strip()
     scheme = _scheme(url)
     if scheme not in SCHEMES:
-        hint = f"; did you mean sqlite:///{url}?" if "://" not in url and url.endswith((".db", ".sqlite")) else ""
+        hint = (
+            f"; did you mean sqlite:///{url}?"
+            if "://" not in url and url.endswith((".db", ".sqlite"))
+            else ""
+        )
         raise StorageError(
             f"storage URL {redact(url)!r} has an unknown scheme {scheme or '(none)'!r}; allowed: "
             f"sqlite:///path.db, postgresql+psycopg2://user@host/db, mysql://..., journal:///path.log, "

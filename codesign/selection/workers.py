@@ -28,8 +28,8 @@ import logging
 import os
 import socket
 import warnings
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Iterable
 
 import optuna
 from optuna.trial import FrozenTrial, TrialState
@@ -66,10 +66,12 @@ class WorkerIdentity:
     start: str
 
     @classmethod
-    def current(cls) -> "WorkerIdentity":
+    def current(cls) -> WorkerIdentity:
         pid = os.getpid()
         stat = _proc_stat(pid)
-        return cls(socket.gethostname(), _read("/proc/sys/kernel/random/boot_id"), pid, stat[1] if stat else "")
+        return cls(
+            socket.gethostname(), _read("/proc/sys/kernel/random/boot_id"), pid, stat[1] if stat else ""
+        )
 
     @property
     def id(self) -> str:
@@ -79,7 +81,7 @@ class WorkerIdentity:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_attr(cls, value: object) -> "WorkerIdentity | None":
+    def from_attr(cls, value: object) -> WorkerIdentity | None:
         if not isinstance(value, dict):
             return None
         try:
@@ -87,7 +89,7 @@ class WorkerIdentity:
         except (KeyError, TypeError, ValueError):
             return None
 
-    def same_machine(self, other: "WorkerIdentity") -> bool:
+    def same_machine(self, other: WorkerIdentity) -> bool:
         return self.host == other.host and self.boot_id == other.boot_id
 
     def is_alive(self) -> bool:
@@ -162,7 +164,9 @@ def reclaim_stale(
         if reason and fail_trial(study, trial, "stale", reason):
             failed.append(trial.number)
             retried = enqueue_retry(study, trial, max_retries)
-            log.warning("trial %d was stale (%s): failed%s", trial.number, reason, ", re-enqueued" if retried else "")
+            log.warning(
+                "trial %d was stale (%s): failed%s", trial.number, reason, ", re-enqueued" if retried else ""
+            )
     return failed
 
 
@@ -174,7 +178,11 @@ def fail_worker_trials(study: optuna.Study, worker_id: str, *, max_retries: int 
     failed = []
     for trial in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
         owner = WorkerIdentity.from_attr(trial.user_attrs.get("worker"))
-        if owner is not None and owner.id == worker_id and fail_trial(study, trial, "stale", f"reclaimed {worker_id}"):
+        if (
+            owner is not None
+            and owner.id == worker_id
+            and fail_trial(study, trial, "stale", f"reclaimed {worker_id}")
+        ):
             failed.append(trial.number)
             enqueue_retry(study, trial, max_retries)
     return failed
@@ -185,7 +193,9 @@ def retry_callback(max_retries: int):
 
     def callback(study: optuna.Study, trial: FrozenTrial) -> None:
         retried = enqueue_retry(study, trial, max_retries)
-        log.warning("trial %d had a stale heartbeat: failed%s", trial.number, ", re-enqueued" if retried else "")
+        log.warning(
+            "trial %d had a stale heartbeat: failed%s", trial.number, ", re-enqueued" if retried else ""
+        )
 
     return callback
 
@@ -209,7 +219,9 @@ def counts(study: optuna.Study) -> Counts:
     return Counts(by[TrialState.COMPLETE], by[TrialState.RUNNING], by[TrialState.WAITING])
 
 
-def over_budget(study: optuna.Study, trial_ids: Iterable[int], budget: int) -> tuple[dict[int, int], set[int]]:
+def over_budget(
+    study: optuna.Study, trial_ids: Iterable[int], budget: int
+) -> tuple[dict[int, int], set[int]]:
     """For some trials of the study: their numbers, and the ids ranked past `budget`.
 
     Ranks are positions among the COMPLETE, RUNNING and WAITING trials in trial-number order (see

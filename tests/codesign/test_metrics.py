@@ -32,8 +32,12 @@ def _one_motor(steps: int, tau: float, qvel: float, motor: int = 0) -> tuple[np.
 
 def test_thesis_constants():
     m = DEFAULT_POWER_MODEL
-    assert (m.resistance_ohm, m.torque_constant_nm_per_a, m.velocity_constant_v_s_per_rad, m.system_power_w) == (
-        R, KT, KV, PSYS)
+    assert (
+        m.resistance_ohm,
+        m.torque_constant_nm_per_a,
+        m.velocity_constant_v_s_per_rad,
+        m.system_power_w,
+    ) == (R, KT, KV, PSYS)
     with pytest.raises(dataclasses.FrozenInstanceError):
         m.resistance_ohm = 1.0  # type: ignore[misc]
 
@@ -87,15 +91,26 @@ def test_power_runs_in_jax_under_jit():
 
 
 def test_custom_power_model():
-    model = PowerModel(resistance_ohm=1.0, torque_constant_nm_per_a=1.0, velocity_constant_v_s_per_rad=0.0,
-                       system_power_w=0.0)
+    model = PowerModel(
+        resistance_ohm=1.0,
+        torque_constant_nm_per_a=1.0,
+        velocity_constant_v_s_per_rad=0.0,
+        system_power_w=0.0,
+    )
     tau, qvel = _one_motor(10, 2.0, 5.0)
     cot, cot_mech = cost_of_transport(tau, qvel, 0.1, 1.0, constants=model)
     assert cot == cot_mech == pytest.approx(4.0 * 1.0)
 
 
-@pytest.mark.parametrize("field, value", [("resistance_ohm", -1.0), ("torque_constant_nm_per_a", 0.0),
-                                           ("system_power_w", math.nan), ("velocity_constant_v_s_per_rad", "x")])
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("resistance_ohm", -1.0),
+        ("torque_constant_nm_per_a", 0.0),
+        ("system_power_w", math.nan),
+        ("velocity_constant_v_s_per_rad", "x"),
+    ],
+)
 def test_power_model_refuses_bad_constants(field, value):
     with pytest.raises(MetricError, match=field):
         PowerModel(**{field: value})
@@ -140,8 +155,10 @@ def test_path_length_stride_filters_sway():
     assert path_length(xy, stride=25) == pytest.approx(straight, rel=1e-3)
 
 
-@pytest.mark.parametrize("xy, match", [(np.zeros((10, 3)), "shape"), (np.zeros(10), "shape"),
-                                       (np.array([[0, 0], [np.nan, 0]]), "NaN")])
+@pytest.mark.parametrize(
+    "xy, match",
+    [(np.zeros((10, 3)), "shape"), (np.zeros(10), "shape"), (np.array([[0, 0], [np.nan, 0]]), "NaN")],
+)
 def test_path_length_refusals(xy, match):
     with pytest.raises(MetricError, match=match):
         path_length(xy)

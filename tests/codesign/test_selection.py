@@ -28,12 +28,15 @@ from codesign.selection import (
     SelectionError,
     StorageError,
     StudyMismatchError,
+    analytic,
+    evaluators,
+    loop,
     make_evaluator,
     open_storage,
     register_evaluator,
     select,
+    workers,
 )
-from codesign.selection import analytic, evaluators, loop, workers
 from codesign.task import load_task
 from geometry.design import BOX_HIGH, BOX_LOW, snap_wheel_diameter
 
@@ -51,6 +54,11 @@ from codesign.task import load_task
 from codesign.selection import BatchPlan, SamplerConfig, make_evaluator, select
 a = json.loads(sys.argv[1])
 task = load_task("task1")
+if a["barrier"]:  # start together: wait until every worker has imported everything
+    import os, pathlib, time
+    pathlib.Path(a["barrier"], str(os.getpid())).touch()
+    while len(os.listdir(a["barrier"])) < a["workers"]:
+        time.sleep(0.01)
 r = select(make_evaluator(a["policy"], task), task, budget=a["budget"], storage=a["storage"],
            study_name=a["study"], plan=BatchPlan(batch_size=a["batch"]),
            sampler=SamplerConfig(n_startup_trials=a["startup"]), policy=a["policy"], poll_s=0.05)
@@ -58,13 +66,29 @@ print(json.dumps({"complete": r.n_complete, "session": r.session_trials}))
 """
 
 
-def _worker(storage: str, study: str, policy: str, budget: int, batch: int = 10) -> subprocess.Popen:
-    args = {"storage": storage, "study": study, "policy": policy, "budget": budget, "batch": batch, "startup": 20}
-    return subprocess.Popen([sys.executable, "-c", WORKER, json.dumps(args)], cwd=REPO,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+def _worker(
+    storage: str, study: str, policy: str, budget: int, barrier: Path | None = None, workers: int = 1
+) -> subprocess.Popen:
+    args = {
+        "storage": storage,
+        "study": study,
+        "policy": policy,
+        "budget": budget,
+        "batch": 10,
+        "startup": 20,
+        "barrier": str(barrier) if barrier else "",
+        "workers": workers,
+    }
+    return subprocess.Popen(
+        [sys.executable, "-c", WORKER, json.dumps(args)],
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _storage(url: str) -> optuna.storages.BaseStorage:
     return open_storage(url).storage
 
@@ -91,10 +115,20 @@ STORAGES = ["sqlite", "journal", pytest.param("postgres", marks=pytest.mark.post
 def test_sampler_sets_every_tab_ix_value():
     cfg = SamplerConfig()
     assert (cfg.n_startup_trials, cfg.n_ei_candidates, cfg.multivariate, cfg.group, cfg.constant_liar) == (
-        100, 192, True, True, True)
+        100,
+        192,
+        True,
+        True,
+        True,
+    )
     tpe = cfg.tpe(seed=3)
-    assert (tpe._n_startup_trials, tpe._n_ei_candidates, tpe._multivariate, tpe._group, tpe._constant_liar) == (
-        100, 192, True, True, True)
+    assert (
+        tpe._n_startup_trials,
+        tpe._n_ei_candidates,
+        tpe._multivariate,
+        tpe._group,
+        tpe._constant_liar,
+    ) == (100, 192, True, True, True)
     with pytest.raises(SelectionError, match="n_ei_candidates = 0"):
         SamplerConfig(n_ei_candidates=0)
     with pytest.raises(SelectionError, match="group = True needs multivariate"):
@@ -138,13 +172,16 @@ def test_tpe_finds_the_optimum_of_the_bowl():
 def test_same_seed_same_study_on_every_storage(tmp_path):
     ev = make_evaluator("analytic:coupled", TASK)
     runs = []
-    for url in (f"sqlite:///{tmp_path}/a.db", f"journal://{tmp_path}/a.log"):
+    for url in (
+        optuna.storages.InMemoryStorage(),
+        f"sqlite:///{tmp_path}/a.db",
+        f"journal://{tmp_path}/a.log",
+    ):
         select(ev, TASK, budget=40, storage=url, seed=5, sampler=SMALL, plan=BatchPlan(10), study_name="s")
-        runs.append(_trials(url, "s"))
-    a, b = runs
-    assert [t.params for t in a] == [t.params for t in b]
-    assert [t.value for t in a] == [t.value for t in b]
-    assert len({tuple(t.params.values()) for t in a}) == 40  # no repeated design
+        storage = url if isinstance(url, optuna.storages.BaseStorage) else _storage(url)
+        runs.append([(t.params, t.value) for t in optuna.load_study(study_name="s", storage=storage).trials])
+    assert runs[0] == runs[1] == runs[2]
+    assert len({tuple(p.values()) for p, _ in runs[0]}) == 40  # no repeated design
 
 
 def test_wheel_diameter_is_sampled_raw_and_snapped():
@@ -155,7 +192,9 @@ def test_wheel_diameter_is_sampled_raw_and_snapped():
         return analytic.AnalyticEvaluator("bowl", TASK)(designs, seed)
 
     storage = optuna.storages.InMemoryStorage()
-    select(evaluator, TASK, budget=60, storage=storage, seed=1, sampler=SMALL, plan=BatchPlan(20), study_name="w")
+    select(
+        evaluator, TASK, budget=60, storage=storage, seed=1, sampler=SMALL, plan=BatchPlan(20), study_name="w"
+    )
     designs = np.concatenate(seen)
     wheel = designs[:, 3]
     assert np.all((wheel == 0.0) | ((wheel >= 5.0) & (wheel <= 50.0)))
@@ -175,8 +214,9 @@ def test_failed_designs_get_the_penalty_and_the_study_goes_on():
         return out
 
     storage = optuna.storages.InMemoryStorage()
-    result = select(evaluator, TASK, budget=40, storage=storage, seed=2, sampler=SMALL, plan=BatchPlan(10),
-                    study_name="p")
+    result = select(
+        evaluator, TASK, budget=40, storage=storage, seed=2, sampler=SMALL, plan=BatchPlan(10), study_name="p"
+    )
     trials = optuna.load_study(study_name="p", storage=storage).trials
     assert result.n_complete == 40 and all(t.state == TrialState.COMPLETE for t in trials)
     failed = [t for t in trials if t.user_attrs["failed"]]
@@ -190,8 +230,14 @@ def test_failed_designs_get_the_penalty_and_the_study_goes_on():
 def test_evaluator_breaking_the_contract_fails_its_trials():
     storage = optuna.storages.InMemoryStorage()
     with pytest.raises(EvaluatorError, match="returned 1 results for 20 designs"):
-        select(lambda d, s: [EvalResult(1.0, 1.0, 1.0, 1.0)], TASK, budget=30, storage=storage, sampler=SMALL,
-               study_name="c")
+        select(
+            lambda d, s: [EvalResult(1.0, 1.0, 1.0, 1.0)],
+            TASK,
+            budget=30,
+            storage=storage,
+            sampler=SMALL,
+            study_name="c",
+        )
     trials = optuna.load_study(study_name="c", storage=storage).trials
     assert trials and all(t.state == TrialState.FAIL for t in trials)
 
@@ -238,8 +284,11 @@ def test_killed_worker_loses_nothing_and_counts_nothing_twice(tmp_path, kind):
         running = [t for t in trials if t.state == TrialState.RUNNING]
         # Kill mid-batch, once the batch is asked: a kill while the worker writes would leave
         # the journal's file lock behind, which Optuna breaks only after its 30 s grace period.
-        if sum(t.state == TrialState.COMPLETE for t in trials) >= 20 and len(running) == 10 and all(
-                t.params for t in running):
+        if (
+            sum(t.state == TrialState.COMPLETE for t in trials) >= 20
+            and len(running) == 10
+            and all(t.params for t in running)
+        ):
             break
         time.sleep(0.05)
     proc.send_signal(signal.SIGKILL)
@@ -249,8 +298,16 @@ def test_killed_worker_loses_nothing_and_counts_nothing_twice(tmp_path, kind):
     running = {t.number: t.params for t in killed if t.state == TrialState.RUNNING}
     assert any(running.values())
 
-    result = select(make_evaluator("analytic:bowl", TASK), TASK, budget=60, storage=url, study_name=study,
-                    sampler=SMALL, plan=BatchPlan(10), policy=policy)
+    result = select(
+        make_evaluator("analytic:bowl", TASK),
+        TASK,
+        budget=60,
+        storage=url,
+        study_name=study,
+        sampler=SMALL,
+        plan=BatchPlan(10),
+        policy=policy,
+    )
     trials = _trials(url, study)
     complete = [t for t in trials if t.state == TrialState.COMPLETE]
     assert result.n_complete == len(complete) == 60
@@ -266,9 +323,11 @@ def test_killed_worker_loses_nothing_and_counts_nothing_twice(tmp_path, kind):
 @pytest.mark.parametrize("kind", STORAGES)
 def test_two_workers_share_one_budget(tmp_path, kind):
     url, study = _url(kind, tmp_path), f"two-{uuid.uuid4().hex[:8]}"
-    procs = [_worker(url, study, "analytic:coupled:0.15", budget=50) for _ in range(2)]
+    barrier = tmp_path / "barrier"
+    barrier.mkdir()
+    procs = [_worker(url, study, "analytic:coupled:0.15", 50, barrier, workers=2) for _ in range(2)]
     outs = [p.communicate(timeout=120) for p in procs]
-    for p, (out, err) in zip(procs, outs):
+    for p, (out, err) in zip(procs, outs, strict=True):
         assert p.returncode == 0, err
         assert json.loads(out)["complete"] == 50
     trials = _trials(url, study)
@@ -340,7 +399,10 @@ def test_worker_identity_liveness():
         ("redis://localhost", "unknown scheme 'redis'"),
         ("journal://", "names no file"),
         ("sqlite:////proc/nope/study.db", "cannot open storage"),
-        ("postgresql+psycopg2://user:hunter2@127.0.0.1:1/db", r"cannot open storage .*user:\*\*\*@127\.0\.0\.1"),
+        (
+            "postgresql+psycopg2://user:hunter2@127.0.0.1:1/db",
+            r"cannot open storage .*user:\*\*\*@127\.0\.0\.1",
+        ),
     ],
 )
 def test_bad_storage_urls_are_refused(url, match):
@@ -354,9 +416,13 @@ def test_evaluator_specs(tmp_path):
     assert ev.delay_s == 0.01
     r = ev(np.array([[1.25, 0.75, 1.0, 20.0, 5.0], [1.0, 1.0, 1.0, 48.0, 9.5]]), 0)
     assert r[0].fell and not r[0].nan and r[1].nan
-    for spec, match in [("analytic:nope", "unknown analytic objective"), ("analytic:bowl:x", "not a number"),
-                        ("grpc:foo", "unknown policy scheme"), (str(tmp_path / "none"), "does not exist"),
-                        (str(tmp_path), "no MJX evaluator is installed")]:
+    for spec, match in [
+        ("analytic:nope", "unknown analytic objective"),
+        ("analytic:bowl:x", "not a number"),
+        ("grpc:foo", "unknown policy scheme"),
+        (str(tmp_path / "none"), "does not exist"),
+        (str(tmp_path), "no MJX evaluator is installed"),
+    ]:
         with pytest.raises(EvaluatorError, match=match):
             make_evaluator(spec, TASK)
     register_evaluator(evaluators.DIRECTORY_SCHEME, lambda path, task: ("built", path))
@@ -396,7 +462,7 @@ def _cli() -> typer.Typer:
 )
 def test_cli_refusals(tmp_path, args, match):
     options = {"--policy": "analytic:bowl", "--task": "task1", "--storage": f"sqlite:///{tmp_path}/c.db"}
-    options.update(zip(args[::2], args[1::2]))
+    options.update(zip(args[::2], args[1::2], strict=True))
     result = CliRunner().invoke(_cli(), ["select"] + [x for pair in options.items() for x in pair])
     assert result.exit_code == 2, result.output
     assert match in " ".join(result.output.split())
@@ -405,10 +471,127 @@ def test_cli_refusals(tmp_path, args, match):
 
 def test_cli_runs_and_resumes(tmp_path):
     url = f"sqlite:///{tmp_path}/cli.db"
-    argv = ["select", "--policy", "analytic:bowl", "--task", "task1", "--trials", "30", "--batch", "10",
-            "--startup-trials", "10", "--storage", url, "--seed", "2", "-q"]
+    argv = [
+        "select",
+        "--policy",
+        "analytic:bowl",
+        "--task",
+        "task1",
+        "--trials",
+        "30",
+        "--batch",
+        "10",
+        "--startup-trials",
+        "10",
+        "--storage",
+        url,
+        "--seed",
+        "2",
+        "-q",
+    ]
     first = CliRunner().invoke(_cli(), argv)
     assert first.exit_code == 0, first.output
     assert "30 complete trials" in first.output and f"optuna-dashboard {url}" in first.output
     again = CliRunner().invoke(_cli(), argv[:6] + ["40"] + argv[7:])
     assert again.exit_code == 0 and "40 complete trials (10 in this run" in " ".join(again.output.split())
+
+
+# ----- reports -------------------------------------------------------------------------------
+
+# Thesis Tab. XIV (task 1, simulation) and Tab. XVI (task 2): Δs [m], E [Wh], CoT [J/m].
+TAB_XIV = {
+    "d1n": (32.75, 1.06, 116.68),
+    "d2n": (32.28, 0.97, 107.76),
+    "d1star": (33.57, 0.96, 102.68),
+    "d2star": (29.66, 0.89, 108.56),
+}
+TAB_XVI = {
+    "d1n": (23.47, 1.27, 194.57),
+    "d2n": (23.92, 1.14, 171.24),
+    "d1star": (23.72, 1.09, 166.18),
+    "d2star": (27.08, 0.97, 128.73),
+}
+
+
+def _results(table: dict) -> dict:
+    return {
+        name: EvalResult(cot=cot, cot_mech=cot - 16.2 * 120 / ds, distance=ds, energy_wh=e)
+        for name, (ds, e, cot) in table.items()
+    }
+
+
+def test_comparison_table_reproduces_the_thesis_changes():
+    from codesign.selection.reports import comparison_table
+
+    t1 = comparison_table(_results(TAB_XIV), title="Task 1, simulation")
+    changes = {k: round(v, 1) for k, v in t1.changes().items()}
+    assert changes == {"d1n": 0.0, "d2n": -7.6, "d1star": -12.0, "d2star": -7.0}  # Sec. IV-A, IV-C
+    t2 = comparison_table(_results(TAB_XVI))
+    assert round(t2.changes()["d2star"], 1) == -33.8 and round(t2.changes()["d1star"], 1) == -14.6
+    row = t1.rows[2]
+    assert row["design"] == "d1star" and row["distance_m"] == 33.57 and row["energy_wh"] == 0.96
+    md = t1.to_markdown()
+    assert md.splitlines()[0] == "| Metric | d1n | d2n | d1star | d2star |"
+    assert "| CoT vs d1n [%] | +0.0 | -7.6 | -12.0 | -7.0 |" in md
+    csv_lines = t1.to_csv().splitlines()
+    assert csv_lines[0].startswith("design,distance_m,energy_wh,energy_mech_wh,cot,cot_mech,cot_change_pct")
+    assert csv_lines[3].startswith("d1star,33.57,0.96,,102.68,")
+    import io
+
+    from rich.console import Console
+
+    out = io.StringIO()
+    Console(file=out, width=120).print(t1.to_rich())
+    assert "Task 1, simulation" in out.getvalue() and "Δs [m]" in out.getvalue() and "-12.0" in out.getvalue()
+
+
+def test_comparison_table_refusals():
+    from codesign.selection import ReportError
+    from codesign.selection.reports import comparison_table
+
+    with pytest.raises(ReportError, match="baseline 'd1n' is not among the designs: d2n"):
+        comparison_table({"d2n": _results(TAB_XIV)["d2n"]})
+    with pytest.raises(ReportError, match="at least one"):
+        comparison_table({})
+
+
+def test_consistency_table_reproduces_tab_xvii():
+    from codesign.selection.reports import ConsistencyEntry, consistency_table
+    from geometry.design import Design
+
+    rows = [
+        ("d1star", (0.86, 1.02, 1.28, 33, 6), 107.64, None),
+        ("d*_1", (0.79, 1.02, 1.30, 40, 2), 109.02, 1),
+        ("d*_2", (0.90, 1.07, 1.29, 41, 4), 107.61, 2),
+        ("d*_3", (0.90, 0.97, 1.30, 33, 7), 109.76, 3),
+    ]
+    entries = [ConsistencyEntry(label, Design(*d), cot, seed) for label, d, cot, seed in rows]
+    table = consistency_table(entries, "d1star", title="Task 1")
+    changes = [round(r["change_pct"], 2) for r in table.rows]
+    assert changes == [0.0, 1.28, -0.03, 1.97]  # Sec. IV-D1: between -0.03 % and 1.97 %
+    md = table.to_markdown()
+    assert "| d*_2 | 2 | 0.90 | 1.07 | 1.29 | 41 | 4 | 107.61 | -0.03 |" in md
+    assert table.to_csv().splitlines()[1].startswith("d1star,,0.86,1.02,1.28,33.0,6.0,107.64,0.0")
+
+
+def test_charts_are_pngs_with_the_fig9_colours(tmp_path):
+    from matplotlib.image import imread
+
+    from codesign.selection.charts import DESIGN_COLOURS, bar_chart_png, radar_chart_png
+    from codesign.selection.reports import comparison_table
+    from geometry.design import Design
+
+    series = {
+        "Task 1 sim": comparison_table(_results(TAB_XIV)),
+        "Task 2 sim": comparison_table(_results(TAB_XVI)),
+    }
+    bars = bar_chart_png(series, tmp_path / "bars.png")
+    radar = radar_chart_png(
+        {n: Design.named(n) for n in ("d1n", "d2n", "d1star", "d2star")}, tmp_path / "r.png"
+    )
+    for path in (bars, radar):
+        assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        pixels = (imread(path)[..., :3] * 255).round().reshape(-1, 3)
+        for name in ("d2n", "d1star", "d2star"):  # purple d1n draws no bar: its change is 0
+            rgb = np.array([int(DESIGN_COLOURS[name][i : i + 2], 16) for i in (1, 3, 5)])
+            assert np.any(np.all(np.abs(pixels - rgb) <= 2, axis=1)), (path.name, name)

@@ -74,7 +74,9 @@ def test_custom_file_and_digest(tmp_path):
     assert c.shape == (100, 3)
     np.testing.assert_array_equal(c[0], [0.3, 0.0, 0.0])
     np.testing.assert_array_equal(c[-1], [0.0, 0.2, 0.5])
-    assert parse_task(VALID.replace('name = "mine"', 'name = "mine"\ndescription = "x"')).digest() == t.digest()
+    assert (
+        parse_task(VALID.replace('name = "mine"', 'name = "mine"\ndescription = "x"')).digest() == t.digest()
+    )
     assert parse_task(VALID.replace("penalty = 500.0", "penalty = 600.0")).digest() != t.digest()
 
 
@@ -109,9 +111,20 @@ def test_syntax_error_names_file_and_line(tmp_path):
         ("penalty = 500.0", "penalty = -1.0", "penalty", 4, "out of range"),
         ("vx = 0.3", "vx = 0.7", "commands.segments[0].vx", 11, "-0.6 to 0.6"),
         ("vy = 0.2", "vy = true", "commands.segments[1].vy", 18, "number"),
-        ("duration_s = 1.0\nvx = 0.3", "duration_s = -1.0\nvx = 0.3", "commands.segments[0].duration_s", 10, "> 0"),
-        ("duration_s = 1.0\nvx = 0.3", "duration_s = 1.01\nvx = 0.3", "commands.segments[0].duration_s", 10,
-         "multiple of control_dt"),
+        (
+            "duration_s = 1.0\nvx = 0.3",
+            "duration_s = -1.0\nvx = 0.3",
+            "commands.segments[0].duration_s",
+            10,
+            "> 0",
+        ),
+        (
+            "duration_s = 1.0\nvx = 0.3",
+            "duration_s = 1.01\nvx = 0.3",
+            "commands.segments[0].duration_s",
+            10,
+            "multiple of control_dt",
+        ),
         ("duration_s = 1.0\nvx = 0.0", "duration_s = 1.5\nvx = 0.0", "commands.segments", 9, "add up to"),
         ("repeat = false", "repeat = 1", "commands.repeat", 7, "true or false"),
         ("yaw = 0.5", "yaw = 0.5\nspeed = 1", "commands.segments[1].speed", 20, "unknown key"),
