@@ -1,0 +1,1 @@
+"""The MJX environment: design bank, config, reward terms and the quadruped env."""

@@ -1,0 +1,130 @@
+"""Environment settings: thesis App. C (Tab. V domain randomisation, Tab. VII, Tab. VIII weights).
+
+One frozen dataclass with its defaults here, loaded from the `[env]` table of a preset or study TOML;
+unknown keys and out-of-range values are refused before anything compiles.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+REWARD_WEIGHTS: dict[str, float] = {  # Tab. VIII; each key is a `_reward_<key>` term and a metric
+    "tracking_lin_vel": 1.5,
+    "tracking_ang_vel": 0.8,
+    "lin_vel_z": -2.0,
+    "ang_vel_xy": -0.05,
+    "orientation": -35.0,
+    "torques": -0.0015,  # on P_mech of Eq. 4 (W): the CoT power model, as the selection cost
+    "action_rate": -0.1,
+    "feet_air_time": 10.0,
+    "hip_close_to_initial": -0.20,
+    "stand_still": -0.15,
+    "step_height": -1.75,
+    "termination": -1.0,
+    "foot_slip": -0.1,
+}
+
+
+class EnvConfigError(ValueError):
+    """A malformed or out-of-range environment setting."""
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvConfig:
+    """Every environment setting; defaults are the thesis's."""
+
+    # Tab. VII
+    command_vx: tuple[float, float] = (-0.6, 0.6)
+    command_vy: tuple[float, float] = (-0.8, 0.6)
+    command_yaw: tuple[float, float] = (-1.0, 1.0)
+    zero_command_probability: float = 0.1
+    command_resample_steps: int = 500
+    observation_noise: float = 0.065  # uniform ±, on everything but the design
+    action_scale: tuple[float, float, float] = (0.4, 0.5, 1.2)  # hip abduction, hip pitch, knee
+    kick_velocity: float = 0.12  # m/s, random horizontal direction
+    push_interval_steps: int = 10  # control steps (0.2 s), as the MJX quadruped tutorial
+    tracking_sigma: float = 0.25
+    contact_threshold: float = 0.001  # foot sphere bottom above the floor, m
+    height_termination_ratio: float = 0.18 / 0.234  # Tab. VII's 0.18 m at the nominal height, scaled
+    step_height_ratio: float = 0.09 / 0.234  # Tab. VII's 0.09 m at the nominal height, scaled
+    early_termination_steps: int = 500
+    clip_reward_at_zero: bool = True  # as the quadruped env the thesis builds on
+    # Spring offset noise, re-drawn every 100 steps (Sec. III-C2); the thesis gives no size.
+    spring_offset_noise_mm: float = 1.0
+    spring_noise_interval_steps: int = 100
+    # Tab. V domain randomisation (design ranges are the design box itself)
+    friction_scale: tuple[float, float] = (1.0, 2.0)
+    kp_offset: tuple[float, float] = (-2.5, 2.5)
+    kd_offset: tuple[float, float] = (-0.2, 0.35)
+    damping_offset: tuple[float, float] = (0.0, 0.3)
+    torso_mass_scale: tuple[float, float] = (0.75, 1.5)
+    torso_inertia_scale: tuple[float, float] = (0.5, 2.5)
+    torso_com_offset_x: tuple[float, float] = (-0.035, 0.05)  # Tab. V "[0.035, 0.05] m, addition"
+    domain_randomisation: bool = True
+    # Designs: a bank of designs drawn uniformly from the box; each reset draws one (see bank.py)
+    design_bank_size: int = 16384
+    payload_kg: float = 0.0
+    reward_weights: dict[str, float] = dataclasses.field(default_factory=lambda: dict(REWARD_WEIGHTS))
+
+    def __post_init__(self) -> None:
+        for name in ("command_vx", "command_vy", "command_yaw", "friction_scale", "kp_offset", "kd_offset",
+                     "damping_offset", "torso_mass_scale", "torso_inertia_scale", "torso_com_offset_x"):
+            lo, hi = getattr(self, name)
+            if not lo <= hi:
+                raise EnvConfigError(f"env.{name} = [{lo}, {hi}] must be [low, high] with low ≤ high")
+        checks = {
+            "zero_command_probability": (0.0, 1.0), "observation_noise": (0.0, 1.0),
+            "kick_velocity": (0.0, 5.0), "tracking_sigma": (1e-6, 10.0), "spring_offset_noise_mm": (0.0, 10.0),
+            "height_termination_ratio": (0.0, 1.0), "step_height_ratio": (0.0, 1.0), "payload_kg": (0.0, 10.0),
+        }
+        for name, (lo, hi) in checks.items():
+            v = getattr(self, name)
+            if not lo <= v <= hi:
+                raise EnvConfigError(f"env.{name} = {v!r} is out of range; allowed: {lo} to {hi}")
+        for name in ("command_resample_steps", "push_interval_steps", "spring_noise_interval_steps",
+                     "design_bank_size", "early_termination_steps"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise EnvConfigError(f"env.{name} = {v!r} must be an integer ≥ 1")
+        unknown = sorted(set(self.reward_weights) - set(REWARD_WEIGHTS))
+        if unknown:
+            raise EnvConfigError(f"env.reward_weights: unknown term(s) {', '.join(unknown)}; "
+                                 f"terms: {', '.join(REWARD_WEIGHTS)}")
+        if self.torso_mass_scale[0] <= 0 or self.torso_inertia_scale[0] <= 0:
+            raise EnvConfigError("env.torso_mass_scale and torso_inertia_scale must be positive")
+
+    @classmethod
+    def from_dict(cls, table: dict[str, Any] | None) -> "EnvConfig":
+        table = dict(table or {})
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        unknown = sorted(set(table) - set(fields))
+        if unknown:
+            raise EnvConfigError(f"[env]: unknown key(s) {', '.join(unknown)}; keys: {', '.join(fields)}")
+        kwargs: dict[str, Any] = {}
+        for key, value in table.items():
+            default = getattr(cls(), key)
+            if key == "reward_weights":
+                if not isinstance(value, dict):
+                    raise EnvConfigError("env.reward_weights must be a table of term = weight")
+                kwargs[key] = {**REWARD_WEIGHTS, **{k: float(v) for k, v in value.items()}}
+            elif isinstance(default, tuple):
+                if not isinstance(value, list) or len(value) != len(default):
+                    raise EnvConfigError(f"env.{key} must be a list of {len(default)} numbers, got {value!r}")
+                kwargs[key] = tuple(float(v) for v in value)
+            elif isinstance(default, bool):
+                if not isinstance(value, bool):
+                    raise EnvConfigError(f"env.{key} must be true or false, got {value!r}")
+                kwargs[key] = value
+            elif isinstance(default, int):
+                if isinstance(value, bool) or not isinstance(value, int):
+                    raise EnvConfigError(f"env.{key} must be an integer, got {value!r}")
+                kwargs[key] = value
+            else:
+                if isinstance(value, bool) or not isinstance(value, (int, float)):
+                    raise EnvConfigError(f"env.{key} must be a number, got {value!r}")
+                kwargs[key] = float(value)
+        return cls(**kwargs)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(self).items()}

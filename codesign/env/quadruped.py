@@ -1,0 +1,253 @@
+"""The design-aware locomotion environment on MJX (thesis Sec. III-B1, III-C, App. C).
+
+Single-env `reset`/`step` (the trainer vmaps them, see codesign/ppo/env_api.py). Each env carries its
+own design and that design's MJX model fields in its state; a reset draws a new row of the design
+bank (codesign/env/bank.py) plus fresh friction, PD gains and damping. The observation is built by
+`robot.observation` (the same code the robot runs) and the spring feed-forward by `robot.spring`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from flax import struct
+
+with contextlib.redirect_stdout(io.StringIO()):  # mjx prints "Failed to import warp" on stdout
+    from mujoco import mjx
+
+from codesign.env.bank import DesignBank, build_bank
+from codesign.env.config import EnvConfig
+from codesign.env.rewards import REWARDS, Quantities
+from codesign.ppo.env_api import State
+from geometry.spec import default_spec
+from mjcf_builder import names
+from mjcf_builder.fields import nominal_model
+from robot import observation as obs_lib
+from robot.spring import spring_feedforward
+
+SUBSTEPS = 5  # 5 × 4 ms = 20 ms: the 50 Hz policy
+MODEL_FIELDS_DR = ("geom_friction", "actuator_gainprm", "actuator_biasprm", "dof_damping", "tendon_lengthspring")
+
+
+@struct.dataclass
+class EnvInfo:
+    bank_index: jax.Array
+    design: jax.Array  # (5,)
+    model: dict  # this env's MJX model fields
+    standing: jax.Array  # (12,)
+    height: jax.Array  # ()
+    command: jax.Array  # (3,)
+    last_action: jax.Array  # (12,)
+    history: jax.Array  # (15, 36)
+    air_time: jax.Array  # (4,)
+    swing_peak: jax.Array  # (4,)
+    last_contact: jax.Array  # (4,) bool
+    feet_pos: jax.Array  # (4, 3)
+    step: jax.Array  # int32
+    rng: jax.Array
+
+
+class QuadrupedEnv:
+    """`QuadrupedEnv(config, bank=None, seed=0)`; `bank` defaults to a fresh random design bank."""
+
+    def __init__(self, config: EnvConfig | None = None, *, bank: DesignBank | None = None, seed: int = 0):
+        self.config = config or EnvConfig()
+        self.bank = bank or build_bank(self.config, seed=seed)
+        self.model = nominal_model(self.config.payload_kg)
+        m = self.model
+        self._mx = mjx.put_model(m)
+        self.dt = SUBSTEPS * m.opt.timestep
+        self._fields = {k: jnp.asarray(v, dtype=getattr(self._mx, k).dtype)
+                        for k, v in self.bank.fields.items() if isinstance(getattr(self._mx, k, None), jax.Array)}
+        self._designs = jnp.asarray(self.bank.designs, dtype=jnp.float32)
+        self._home = jnp.asarray(self.bank.home_qpos, dtype=jnp.float32)
+        self._standing = jnp.asarray(self.bank.standing, dtype=jnp.float32)
+        self._height = jnp.asarray(self.bank.height, dtype=jnp.float32)
+        self._qadr = np.array([m.jnt_qposadr[m.actuator_trnid[i, 0]] for i in range(m.nu)])
+        self._dadr = np.array([m.jnt_dofadr[m.actuator_trnid[i, 0]] for i in range(m.nu)])
+        self._feet = np.array([m.site(names.foot_site(leg)).id for leg in names.LEGS])
+        self._foot_geoms = np.array([m.geom(names.foot_geom(leg)).id for leg in names.LEGS])
+        self._torso = m.body(names.TORSO).id
+        spec = default_spec()
+        r = spec.joint_ranges
+        per_leg = np.array([r["hip_abduction"], r["hip_pitch"], r["knee_motor"]])
+        self._lo = jnp.asarray(np.tile(per_leg[:, 0], 4), dtype=jnp.float32)
+        self._hi = jnp.asarray(np.tile(per_leg[:, 1], 4), dtype=jnp.float32)
+        self._flex = r["knee_flexion"]
+        self._foot_radius = spec.foot_radius
+        self._scale = jnp.asarray(np.tile(self.config.action_scale, 4), dtype=jnp.float32)
+        self._noise_mask = jnp.asarray(obs_lib.noise_mask())
+        self._weights = dict(self.config.reward_weights)
+
+    # ----- protocol -----------------------------------------------------------------------------
+    @property
+    def observation_size(self) -> int:
+        return obs_lib.DEFAULT_LAYOUT.size
+
+    @property
+    def action_size(self) -> int:
+        return 12
+
+    def reset(self, rng: jax.Array) -> State:
+        k_index, k_rest = jax.random.split(rng)
+        index = jax.random.randint(k_index, (), 0, self.bank.size)
+        return self.reset_at(k_rest, index)
+
+    def reset_at(self, rng: jax.Array, index: jax.Array) -> State:
+        """Reset with bank row `index` (the evaluator picks its designs this way)."""
+        k_dr, k_cmd, k_spring, k_obs, k_next = jax.random.split(rng, 5)
+        fields = jax.tree_util.tree_map(lambda x: x[index], self._fields)
+        design = self._designs[index]
+        model = self._randomise(fields, design, k_dr)
+        model["tendon_lengthspring"] = self._spring_lengths(design, k_spring)
+        mx = self._mx.tree_replace(model)
+        data = mjx.make_data(mx).replace(qpos=self._home[index])
+        data = mjx.forward(mx, data)
+        command = self.sample_command(k_cmd)
+        standing = self._standing[index]
+        zero_action = jnp.zeros(12)
+        step_obs = self._observe(data, design, command, standing, zero_action, k_obs)
+        feet = data.site_xpos[self._feet]
+        info = EnvInfo(
+            bank_index=index, design=design, model=model, standing=standing, height=self._height[index],
+            command=command, last_action=zero_action, history=obs_lib.fill_history(jnp, step_obs),
+            air_time=jnp.zeros(4), swing_peak=jnp.zeros(4), last_contact=jnp.ones(4, dtype=bool),
+            feet_pos=feet, step=jnp.zeros((), jnp.int32), rng=k_next,
+        )
+        metrics = {k: jnp.zeros(()) for k in self._metric_keys()}
+        return State(obs=obs_lib.flat(info.history), reward=jnp.zeros(()), done=jnp.zeros(()),
+                     metrics=metrics, info=info, pipeline_state=data)
+
+    def step(self, state: State, action: jax.Array) -> State:
+        info, data = state.info, state.pipeline_state
+        rng, k_push, k_cmd, k_spring, k_obs = jax.random.split(info.rng, 5)
+        step = info.step + 1
+        model = dict(info.model)
+        resample_spring = (step % self.config.spring_noise_interval_steps) == 0
+        model["tendon_lengthspring"] = jnp.where(resample_spring, self._spring_lengths(info.design, k_spring),
+                                                 model["tendon_lengthspring"])
+        mx = self._mx.tree_replace(model)
+        data = self._apply_push(data, step, k_push)
+        data = data.replace(ctrl=self.motor_controls(data, info, action, model))
+        data = jax.lax.fori_loop(0, SUBSTEPS, lambda _, d: mjx.step(mx, d), data)
+
+        q = self._quantities(data, info, action, step)
+        done = self._terminated(data, info)
+        q = q.replace(done=done)
+        terms = {k: fn(q) * self._weights[k] for k, fn in REWARDS.items()}
+        reward = sum(terms.values()) * self.dt
+        if self.config.clip_reward_at_zero:
+            reward = jnp.maximum(reward, 0.0)
+
+        command = jnp.where((step % self.config.command_resample_steps) == 0, self.sample_command(k_cmd),
+                            info.command)
+        step_obs = self._observe(data, info.design, command, info.standing, action, k_obs)
+        contact_filt = q.contact | info.last_contact
+        feet = data.site_xpos[self._feet]
+        clearance = feet[:, 2] - self._foot_radius
+        info = info.replace(
+            model=model, command=command, last_action=action,
+            history=obs_lib.push_history(jnp, info.history, step_obs),
+            air_time=(info.air_time + self.dt) * ~contact_filt,
+            swing_peak=jnp.where(q.contact, 0.0, jnp.maximum(info.swing_peak, clearance)),
+            last_contact=q.contact, feet_pos=feet, step=step, rng=rng,
+        )
+        metrics = {k: v * self.dt for k, v in terms.items()}
+        metrics |= {"power_mech": REWARDS["torques"](q), "forward_velocity": q.local_lin_vel[0]}
+        return State(obs=obs_lib.flat(info.history), reward=reward, done=done.astype(jnp.float32),
+                     metrics=metrics, info=info, pipeline_state=data)
+
+    # ----- pieces -------------------------------------------------------------------------------
+    def _metric_keys(self) -> list[str]:
+        return list(REWARDS) + ["power_mech", "forward_velocity"]
+
+    def sample_command(self, rng: jax.Array) -> jax.Array:
+        c = self.config
+        k1, k2, k3, k4 = jax.random.split(rng, 4)
+        cmd = jnp.stack([jax.random.uniform(k1, minval=c.command_vx[0], maxval=c.command_vx[1]),
+                         jax.random.uniform(k2, minval=c.command_vy[0], maxval=c.command_vy[1]),
+                         jax.random.uniform(k3, minval=c.command_yaw[0], maxval=c.command_yaw[1])])
+        return jnp.where(jax.random.uniform(k4) < c.zero_command_probability, jnp.zeros(3), cmd)
+
+    def _randomise(self, fields: dict, design: jax.Array, rng: jax.Array) -> dict:
+        """Friction, Kp, Kd and joint damping of Tab. V (torso DR lives in the design bank)."""
+        c, mx = self.config, self._mx
+        model = dict(fields)
+        k1, k2, k3, k4 = jax.random.split(rng, 4)
+        on = 1.0 if c.domain_randomisation else 0.0
+        u = lambda k, rng_, shape=(): jax.random.uniform(k, shape, minval=rng_[0], maxval=rng_[1]) * on  # noqa: E731
+        friction = mx.geom_friction.at[self._foot_geoms, 0].multiply(1.0 + u(k1, (c.friction_scale[0] - 1.0,
+                                                                                  c.friction_scale[1] - 1.0)))
+        kp = mx.actuator_gainprm[:, 0] + u(k2, c.kp_offset, (12,))
+        kd = -mx.actuator_biasprm[:, 2] + u(k3, c.kd_offset, (12,))
+        model["geom_friction"] = friction
+        model["actuator_gainprm"] = mx.actuator_gainprm.at[:, 0].set(kp)
+        model["actuator_biasprm"] = mx.actuator_biasprm.at[:, 1].set(-kp).at[:, 2].set(-jnp.maximum(kd, 0.05))
+        model["dof_damping"] = mx.dof_damping.at[self._dadr].add(u(k4, c.damping_offset, (12,)))
+        return model
+
+    def _spring_lengths(self, design: jax.Array, rng: jax.Array) -> jax.Array:
+        """Tendon spring lengths with the offset noise of Sec. III-C2: onset at q = -(o + n)/r."""
+        r = design[3] / 2000.0
+        noise = jax.random.uniform(rng, minval=-1.0, maxval=1.0) * self.config.spring_offset_noise_mm
+        o = jnp.clip(design[4] + noise, 0.0, None) / 1000.0
+        onset = jnp.where(r > 0, -o / jnp.where(r > 0, r, 1.0), 0.0)
+        lengths = jnp.stack([jnp.full(4, -10.0), jnp.full(4, onset)], axis=1)
+        return lengths.astype(self._mx.tendon_lengthspring.dtype)
+
+    def motor_controls(self, data, info: EnvInfo, action: jax.Array, model: dict) -> jax.Array:
+        """Targets q_stand + scale·a clipped to the joint ranges, plus the spring feed-forward."""
+        targets = jnp.clip(info.standing + self._scale * action, self._lo, self._hi)
+        tau_ff = spring_feedforward(jnp, data.qpos[self._qadr], info.design[3], info.design[4])
+        return targets + tau_ff / model["actuator_gainprm"][:, 0]
+
+    def _apply_push(self, data, step: jax.Array, rng: jax.Array):
+        theta = jax.random.uniform(rng, maxval=2 * jnp.pi)
+        kick = jnp.array([jnp.cos(theta), jnp.sin(theta)]) * self.config.kick_velocity
+        kick = kick * ((step % self.config.push_interval_steps) == 0)
+        return data.replace(qvel=data.qvel.at[:2].add(kick))
+
+    def _observe(self, data, design, command, standing, last_action, rng) -> jax.Array:
+        quat = data.xquat[self._torso]
+        step = obs_lib.step_observation(jnp, design, command, obs_lib.gravity_in_body(jnp, quat),
+                                        data.qvel[5], data.qpos[self._qadr], standing, last_action)
+        noise = jax.random.uniform(rng, step.shape, minval=-1.0, maxval=1.0) * self.config.observation_noise
+        return step + noise * self._noise_mask
+
+    def _quantities(self, data, info: EnvInfo, action: jax.Array, step: jax.Array) -> Quantities:
+        rot = data.xmat[self._torso]
+        feet = data.site_xpos[self._feet]
+        contact = (feet[:, 2] - self._foot_radius) < self.config.contact_threshold
+        contact_filt = contact | info.last_contact
+        first_contact = (info.air_time > 0) & contact_filt
+        return Quantities(
+            command=info.command, local_lin_vel=rot.T @ data.qvel[:3], local_ang_vel=data.qvel[3:6],
+            quat=data.xquat[self._torso], motor_torque=data.actuator_force, motor_vel=data.qvel[self._dadr],
+            action=action, last_action=info.last_action, motor_pos=data.qpos[self._qadr], standing=info.standing,
+            first_contact=first_contact, contact=contact, air_time=info.air_time, swing_peak=info.swing_peak,
+            step_height_target=self.config.step_height_ratio * info.height,
+            foot_vel_xy=(feet[:, :2] - info.feet_pos[:, :2]) / self.dt, done=jnp.zeros((), bool), step=step,
+            sigma=self.config.tracking_sigma, early_steps=self.config.early_termination_steps,
+        )
+
+    def _terminated(self, data, info: EnvInfo) -> jax.Array:
+        up = data.xmat[self._torso][2, 2]
+        q = data.qpos[self._qadr]
+        flex = q[1::3] - q[2::3]
+        limits = jnp.any(q < self._lo) | jnp.any(q > self._hi) | jnp.any(flex < self._flex[0]) | \
+            jnp.any(flex > self._flex[1])
+        low = data.qpos[2] < self.config.height_termination_ratio * info.height
+        return (up < 0.0) | limits | low
+
+
+def model_of(env: QuadrupedEnv, state: State) -> mjx.Model:
+    """The MJX model of one env's state (its design and randomisation)."""
+    return env._mx.tree_replace(state.info.model)
+
+
+__all__ = ["QuadrupedEnv", "EnvInfo", "model_of", "mujoco"]
