@@ -30,6 +30,8 @@ from typing import Any
 
 import numpy as np
 
+from robot.energy import K_T, K_V, P_SYSTEM_W, R_OHM  # one set of constants for robot and training
+
 N_MOTORS = 12
 JOULES_PER_WH = 3600.0
 
@@ -49,10 +51,10 @@ class PowerModel:
       system_power_w: P_system, the constant draw of the computer and other electronics.
     """
 
-    resistance_ohm: float = 0.45
-    torque_constant_nm_per_a: float = 0.87
-    velocity_constant_v_s_per_rad: float = 0.53
-    system_power_w: float = 16.2
+    resistance_ohm: float = R_OHM
+    torque_constant_nm_per_a: float = K_T
+    velocity_constant_v_s_per_rad: float = K_V
+    system_power_w: float = P_SYSTEM_W
 
     def __post_init__(self) -> None:
         for field in dataclasses.fields(self):

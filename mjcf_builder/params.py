@@ -176,6 +176,26 @@ class TorsoRandomisation:
                         i.inertia * self.inertia_scale[:, None])
 
 
+def body_moments(bp: BatchParts, spec: RobotSpec | None = None, payload_kg: float = 0.0) -> dict[str, tuple]:
+    """Raw moments (mass (N,), first (N, 3), second (N, 3, 3)) of every body about its body frame.
+
+    This is the one composition of parts and bought items into bodies: `model_params` turns it into
+    MuJoCo inertials; `mjcf_builder.inertia_check` feeds it parts built from the CAD solids or their
+    meshes instead of the mass table. Keys in model order: torso, each leg's bodies, payload.
+    """
+    spec = spec or default_spec()
+    n = len(bp.designs)
+    L = LegLengths.of_vectors(bp.designs, spec)
+    torso_items = [_box(i.mass_kg, i.size_m, i.pos_m, n) for i in spec.masses if i.body == "torso"]
+    out = {names.TORSO: _add(*torso_items)}
+    for leg in names.LEGS:
+        for part, m in _leg_bodies(bp, spec, leg, L).items():
+            out[names.body(leg, part)] = m
+    if payload_kg > 0:
+        out[names.PAYLOAD] = _box(payload_kg, PAYLOAD_SIZE, (0.0, 0.0, 0.0), n)
+    return out
+
+
 def model_params(designs: np.ndarray, spec: RobotSpec | None = None, payload_kg: float = 0.0,
                  torso: TorsoRandomisation | None = None) -> ModelParams:
     """Every design-dependent model quantity for designs of shape (N, 5)."""
@@ -184,9 +204,8 @@ def model_params(designs: np.ndarray, spec: RobotSpec | None = None, payload_kg:
     n = len(bp.designs)
     L = LegLengths.of_vectors(bp.designs, spec)
     pose = standing_pose(L, spec)
-    body_pos, inertial, geom_pos, geom_size, site_pos, connect, spring, home = {}, {}, {}, {}, {}, {}, {}, {}
-    torso_items = [_box(i.mass_kg, i.size_m, i.pos_m, n) for i in spec.masses if i.body == "torso"]
-    inertial[names.TORSO] = inertial_of(_add(*torso_items), names.TORSO)
+    body_pos, geom_pos, geom_size, site_pos, connect, spring, home = {}, {}, {}, {}, {}, {}, {}
+    inertial = {name: inertial_of(m, name) for name, m in body_moments(bp, spec, payload_kg).items()}
     if torso is not None:
         inertial[names.TORSO] = torso.apply(inertial[names.TORSO])
     lever = direction(spec.lever_angle) * spec.crank_radius
@@ -195,8 +214,6 @@ def model_params(designs: np.ndarray, spec: RobotSpec | None = None, payload_kg:
     standing = np.zeros((n, 12))
     for li, leg in enumerate(names.LEGS):
         sx, sy = names.LEG_SIGNS[leg]
-        for part, m in _leg_bodies(bp, spec, leg, L).items():
-            inertial[names.body(leg, part)] = inertial_of(m, names.body(leg, part))
         for part, p in _leg_positions(spec, leg, L, n).items():
             body_pos[names.body(leg, part)] = p
         zeros = np.zeros(n)
@@ -223,8 +240,6 @@ def model_params(designs: np.ndarray, spec: RobotSpec | None = None, payload_kg:
             home[names.joint(leg, jname)] = np.asarray(value, dtype=np.float64) + zeros
         standing[:, 3 * li + 1] = pose.hip_pitch
         standing[:, 3 * li + 2] = pose.knee_motor
-    if payload_kg > 0:
-        inertial[names.PAYLOAD] = inertial_of(_box(payload_kg, PAYLOAD_SIZE, (0.0, 0.0, 0.0), n), names.PAYLOAD)
     total_mass = sum(i.mass for i in inertial.values())
     static = static_motor_torque(L, pose, spec, total_mass * GRAVITY / 4.0)
     return ModelParams(n, body_pos, inertial, geom_pos, geom_size, site_pos, connect, spring, home,

@@ -20,6 +20,7 @@ app = typer.Typer(
 _COMMAND_MODULES = (
     "codesign.cli.geometry_cmds",
     "codesign.cli.model_cmds",
+    "codesign.cli.inertia_cmds",
     "codesign.cli.train_cmds",
     "codesign.cli.select_cmds",
     "codesign.cli.bundle_cmds",

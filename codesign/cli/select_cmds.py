@@ -6,6 +6,8 @@ Optuna and the evaluators are imported inside the command.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Annotated, Optional
 
@@ -86,6 +88,10 @@ def select_command(
         loaded = load_task(task)
         from codesign.selection import BatchPlan, SamplerConfig, make_evaluator, open_storage, workers
 
+        if Path(policy).is_dir():  # a trained run: the MJX evaluator (imports JAX/MJX only then)
+            from codesign.selection.mjx_evaluator import install
+
+            install()
         evaluator = make_evaluator(policy, loaded)
         handle = open_storage(storage, stale_callback=workers.retry_callback(1))
         plan = BatchPlan(batch_size=batch, startup_batch=startup_batch)

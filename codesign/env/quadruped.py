@@ -99,22 +99,38 @@ class QuadrupedEnv:
         return self.reset_at(k_rest, index)
 
     def reset_at(self, rng: jax.Array, index: jax.Array) -> State:
-        """Reset with bank row `index` (the evaluator picks its designs this way)."""
+        """Reset with bank row `index`."""
+        return self.reset_from(rng, self.row(index))
+
+    def row(self, index) -> dict:
+        """One design's bank entry (or a batch of them, for an array of indices)."""
+        return {"bank_index": jnp.asarray(index), "fields": jax.tree_util.tree_map(lambda x: x[index], self._fields),
+                "design": self._designs[index], "home": self._home[index], "standing": self._standing[index],
+                "height": self._height[index]}
+
+    def rows_of(self, bank: DesignBank) -> dict:
+        """Bank entries of another bank (same model) as arrays: evaluate new designs without a recompile."""
+        fields = {k: jnp.asarray(v, dtype=getattr(self._mx, k).dtype) for k, v in bank.fields.items() if k in self._fields}
+        return {"bank_index": jnp.arange(bank.size), "fields": fields,
+                "design": jnp.asarray(bank.designs, jnp.float32), "home": jnp.asarray(bank.home_qpos, jnp.float32),
+                "standing": jnp.asarray(bank.standing, jnp.float32), "height": jnp.asarray(bank.height, jnp.float32)}
+
+    def reset_from(self, rng: jax.Array, row: dict) -> State:
+        """Reset with an explicit bank entry (`row`)."""
         k_dr, k_cmd, k_spring, k_obs, k_next = jax.random.split(rng, 5)
-        fields = jax.tree_util.tree_map(lambda x: x[index], self._fields)
-        design = self._designs[index]
-        model = self._randomise(fields, design, k_dr)
+        design = row["design"]
+        model = self._randomise(row["fields"], design, k_dr)
         model["tendon_lengthspring"] = self._spring_lengths(design, k_spring)
         mx = self._mx.tree_replace(model)
-        data = mjx.make_data(mx).replace(qpos=self._home[index])
+        data = mjx.make_data(mx).replace(qpos=row["home"])
         data = mjx.forward(mx, data)
         command = self.sample_command(k_cmd)
-        standing = self._standing[index]
+        standing = row["standing"]
         zero_action = jnp.zeros(12)
         step_obs = self._observe(data, design, command, standing, zero_action, k_obs)
         feet = data.site_xpos[self._feet]
         info = EnvInfo(
-            bank_index=index, design=design, model=model, standing=standing, height=self._height[index],
+            bank_index=row["bank_index"], design=design, model=model, standing=standing, height=row["height"],
             command=command, last_action=zero_action, history=obs_lib.fill_history(jnp, step_obs),
             air_time=jnp.zeros(4), swing_peak=jnp.zeros(4), last_contact=jnp.ones(4, dtype=bool),
             feet_pos=feet, step=jnp.zeros((), jnp.int32), rng=k_next,

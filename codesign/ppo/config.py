@@ -114,7 +114,7 @@ class PPOConfig:
     seed: int = 0
     num_devices: int = 0
     log_every: int = 1
-    checkpoint_every: int = 50
+    checkpoint_every: int = 100
     keep_checkpoints: int = 3
     checkpoint_env_state: bool = True
     eval_every: int = 0
@@ -171,8 +171,6 @@ class PPOConfig:
         if minibatch % num_devices:
             raise _refuse("batch_size * unroll_length", minibatch,
                           f"must be divisible by the {num_devices} devices used")
-        if self.num_eval_envs % num_devices and self.eval_every:
-            raise _refuse("num_eval_envs", self.num_eval_envs, f"must be divisible by {num_devices} devices")
 
     def replace(self, **changes: Any) -> "PPOConfig":
         """A copy with ``changes`` applied and validated."""

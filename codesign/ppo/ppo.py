@@ -91,11 +91,16 @@ class Core:
 
 
 def make_optimizer(config: PPOConfig) -> optax.GradientTransformation:
-    """Adam, after clipping the global gradient norm when ``max_grad_norm > 0``."""
+    """Adam, after clipping the global gradient norm when ``max_grad_norm > 0``.
+
+    Wrapped in ``optax.flatten``: the update runs on one concatenated vector rather than per layer
+    (the same arithmetic, elementwise), which means fewer kernels per gradient step and a smaller
+    program to compile.
+    """
     adam = optax.adam(config.learning_rate, eps=config.adam_eps)
     if config.max_grad_norm > 0:
-        return optax.chain(optax.clip_by_global_norm(config.max_grad_norm), adam)
-    return adam
+        adam = optax.chain(optax.clip_by_global_norm(config.max_grad_norm), adam)
+    return optax.flatten(adam)
 
 
 def init_env_fields(core: Core, key: jax.Array) -> dict[str, Any]:
@@ -179,6 +184,11 @@ def _rollout_metrics(stats: Metrics) -> Metrics:
     return out
 
 
+def _global_norm(tree: Any) -> jax.Array:
+    """L2 norm over all leaves (the norm gradient clipping sees)."""
+    return jnp.sqrt(sum(jnp.sum(jnp.square(x)) for x in jax.tree_util.tree_leaves(tree)))
+
+
 def _normalized_advantage(advantage: jax.Array) -> jax.Array:
     """Standardise with the statistics of the whole (cross-device) minibatch."""
     mean = lax.pmean(jnp.mean(advantage), AXIS)
@@ -201,7 +211,7 @@ def _sgd(core: Core, params: PPOParams, opt_state: Any, data: losses.Minibatch, 
         updates, opt_state = core.optimizer.update(grads, opt_state, params)
         params = optax.apply_updates(params, updates)
         aux = lax.pmean({**aux, "loss/total": loss}, AXIS)
-        return (params, opt_state), {**aux, "policy/grad_norm": optax.global_norm(grads)}
+        return (params, opt_state), {**aux, "policy/grad_norm": _global_norm(grads)}
 
     num_samples = data.advantage.shape[0]
     per_batch = num_samples // cfg.num_minibatches

@@ -33,7 +33,7 @@ ProgressFn = Callable[[int, dict[str, float]], None]
 # Config keys a resumed run may change; any other difference is refused.
 RESUMABLE_CHANGES = frozenset({
     "num_timesteps", "num_devices", "log_every", "checkpoint_every", "keep_checkpoints", "eval_every",
-    "num_eval_envs", "eval_episode_length", "progress_bar", "tensorboard",
+    "num_eval_envs", "eval_episode_length", "progress_bar", "tensorboard", "checkpoint_env_state",
 })
 
 

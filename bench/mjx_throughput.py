@@ -1,0 +1,95 @@
+"""MJX env steps/s of the Dogger model at 8192 envs, each env with its own design.
+
+Same method as ../shared/bench/mjx_throughput.py (one env step = 5 physics steps of 4 ms, unroll 20,
+median of 5 rollouts, standing controls + N(0, 0.05) noise held constant), so the two can run in one
+command on one GPU and be divided. Two variants: `dogger_universal` vmaps over per-env design fields
+(what training does), `dogger_nominal` shares one model (the anchor's set-up).
+
+Run: python bench/mjx_throughput.py        (env BATCHES="8192")
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import time
+
+import numpy as np
+
+with contextlib.redirect_stdout(io.StringIO()):
+    import jax
+    import jax.numpy as jnp
+    import mujoco
+    from mujoco import mjx
+
+from geometry.design import BOX_HIGH, BOX_LOW, Design
+from mjcf_builder.fields import design_fields, mjx_batched, nominal_model
+
+BATCHES = [int(b) for b in os.environ.get("BATCHES", "8192").split(",")]
+SUBSTEPS, UNROLL, REPS = 5, 20, 5
+
+
+def _rollout_fn(step_model, in_axes):
+    def env_step(model, dd):
+        def sub(x, _):
+            return mjx.step(model, x), None
+        dd, _ = jax.lax.scan(sub, dd, None, length=SUBSTEPS)
+        return dd
+
+    vstep = jax.vmap(env_step, in_axes=(in_axes, 0))
+
+    @jax.jit
+    def rollout(model, dd):
+        def body(d, _):
+            d = vstep(model, d)
+            return d, d.qpos[:, 2]
+        return jax.lax.scan(body, dd, None, length=UNROLL)
+
+    return rollout
+
+
+def bench(name: str, batch: int, universal: bool) -> tuple[float, float, int]:
+    m = nominal_model()
+    mx = mjx.put_model(m)
+    rng = np.random.default_rng(0)
+    designs = np.array([Design.from_box(rng.uniform(BOX_LOW, BOX_HIGH)).as_vector() for _ in range(batch)])
+    fields, _ = design_fields(designs)
+    if universal:
+        model, axes = mjx_batched(mx, fields)
+        qpos = jnp.asarray(fields["key_qpos"][:, 0], dtype=jnp.float32)
+        ctrl = jnp.asarray(fields["key_ctrl"][:, 0], dtype=jnp.float32)
+    else:
+        model, axes = mx, None
+        qpos = jnp.tile(jnp.asarray(m.key_qpos[0], dtype=jnp.float32), (batch, 1))
+        ctrl = jnp.tile(jnp.asarray(m.key_ctrl[0], dtype=jnp.float32), (batch, 1))
+    keys = jax.random.split(jax.random.PRNGKey(0), batch)
+    make = jax.vmap(lambda q, c, k: mjx.make_data(m).replace(qpos=q, ctrl=c + 0.05 * jax.random.normal(k, c.shape)))
+    dd = make(qpos, ctrl, keys)
+    rollout = _rollout_fn(model, axes)
+    t0 = time.perf_counter()
+    dd, z = rollout(model, dd)
+    jax.block_until_ready(z)
+    compile_s = time.perf_counter() - t0
+    times = []
+    for _ in range(REPS):
+        t0 = time.perf_counter()
+        dd, z = rollout(model, dd)
+        jax.block_until_ready(z)
+        times.append(time.perf_counter() - t0)
+    sps = batch * UNROLL / float(np.median(times))
+    nan = int(jnp.isnan(z[-1]).sum())
+    print(f"{name:16s} B={batch:6d} env_steps/s={sps:12.0f}  compile={compile_s:6.1f}s  "
+          f"mean_torso_z={float(jnp.nanmean(z[-1])):.3f}  nan_envs={nan}", flush=True)
+    return sps, compile_s, nan
+
+
+def main() -> None:
+    print("jax", jax.__version__, "devices", jax.devices(), "mujoco", mujoco.__version__, flush=True)
+    for b in BATCHES:
+        bench("dogger_universal", b, True)
+        bench("dogger_nominal", b, False)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,93 @@
+"""`dogger inertia-check` (mass properties from CAD, meshes, MJCF, scale and the user's CAD URDF) and
+`dogger urdf` (the model as URDF for ROS)."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+from pathlib import Path
+from typing import Iterator, Optional
+
+import typer
+
+from codesign.cli._common import console, fail, refusals
+from codesign.cli.geometry_cmds import DESIGN_HELP
+
+
+@contextlib.contextmanager
+def _refusals() -> Iterator[None]:
+    """`refusals()`, with the message escaped for rich: ours quote TOML like `[links]`, which rich
+    would otherwise take for markup and drop."""
+    from rich.markup import escape
+
+    with refusals():
+        try:
+            yield
+        except (ValueError, OSError, KeyError) as exc:
+            if os.environ.get("DOGGER_TRACEBACK"):
+                raise
+            fail(escape(str(exc) or exc.__class__.__name__))
+
+
+def inertia_check(
+    design: str = typer.Option(..., "--design", "-d", help=f"Design: {DESIGN_HELP}."),
+    weighed: Optional[Path] = typer.Option(
+        None, "--weighed", help="CSV of weighed printed parts: header part,mass_g[,count] (count pieces "
+                                "weighed together, default 1)."),
+    cad_urdf: Optional[Path] = typer.Option(
+        None, "--cad-urdf", help="URDF exported from your own CAD (with <inertial>), compared link by link."),
+    name_map: Optional[Path] = typer.Option(
+        None, "--name-map",
+        help='TOML with a \\[links] table our_body = "their_link" for --cad-urdf ("" skips a body); '
+             "default: the link names of `dogger urdf`."),
+    leg: str = typer.Option("FL", "--leg", help="Leg(s) to list: FL, FR, RL, RR (comma-separated) or all."),
+    mass_tol: float = typer.Option(1.0, "--mass-tol", help="Mass tolerance, % of the CAD value."),
+    inertia_tol: float = typer.Option(2.0, "--inertia-tol",
+                                      help="Inertia tolerance, % (relative Frobenius norm of the tensor)."),
+    com_tol: float = typer.Option(2.0, "--com-tol", help="CoM tolerance, mm."),
+    as_json: bool = typer.Option(False, "--json", help="Print the report as JSON instead of tables."),
+) -> None:
+    """Mass, CoM and inertia of each body from the CAD solids, the meshes and the MJCF (and your CAD
+    URDF), side by side. Exit 1 if a body is out of tolerance, 2 on bad input."""
+    with _refusals():
+        from geometry import Design
+        from mjcf_builder.inertia_check import Tolerances, legs_option, render, run_check
+
+        d = Design.parse(design)
+        legs = legs_option(leg)
+        tol = Tolerances(mass_tol / 100.0, inertia_tol / 100.0, com_tol / 1000.0)
+        with console.status(f"building the solids and meshes of {d.label()} ..."):
+            report = run_check(d, legs=legs, weighed=weighed, cad_urdf=cad_urdf, name_map=name_map,
+                               tolerances=tol)
+    if as_json:
+        typer.echo(json.dumps(report.to_dict(), indent=2))
+    else:
+        render(report, console)
+    if not report.ok:
+        raise typer.Exit(1)
+
+
+def urdf(
+    design: str = typer.Option(..., "--design", "-d", help=f"Design: {DESIGN_HELP}."),
+    out: Path = typer.Option(..., "--out", "-o", help="Output directory (created; must be empty)."),
+    force: bool = typer.Option(False, "--force", help="Replace a non-empty output directory."),
+    meshes: bool = typer.Option(True, "--meshes/--no-meshes", help="Visual meshes of the printed parts."),
+) -> None:
+    """Write dogger.urdf (links and inertials as the MJCF, loops as mimic joints), meshes/ and a README."""
+    with _refusals():
+        from geometry import Design
+        from mjcf_builder.urdf import write_urdf_dir
+
+        d = Design.parse(design)
+        with console.status(f"writing the URDF of {d.label()} ..."):
+            s = write_urdf_dir(d, out, force=force, meshes=meshes)
+    console.print(f"[bold]{s['label']}[/] → {s['path']}: {s['total_mass_kg']:.3f} kg, {s['links']} links "
+                  f"({s['frame_links']} massless mimic frames), {len(s['actuated_joints'])} motor joints, "
+                  f"{len(s['mimic_joints'])} mimic joints, {len(s['meshes'])} meshes")
+    console.print(f"closed loops as mimic joints: see {out / 'README.md'}")
+
+
+def register(app: typer.Typer) -> None:
+    app.command("inertia-check")(inertia_check)
+    app.command("urdf")(urdf)

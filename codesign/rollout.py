@@ -1,0 +1,86 @@
+"""Deterministic-policy episodes of many designs in parallel, with common random numbers.
+
+Every design in one call sees the same noise, pushes and commands: all envs start from the same
+key (only the bank row differs) and the command schedule is imposed on all of them. Used by
+`dogger policy eval` and by the design-selection evaluator.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from codesign.env.quadruped import QuadrupedEnv
+from robot.energy import motor_power
+
+
+@dataclasses.dataclass(frozen=True)
+class Episode:
+    """Per design (rows) and step (columns) where noted; host arrays."""
+
+    forward_velocity: np.ndarray  # (B, T) body-frame vx
+    lateral_velocity: np.ndarray  # (B, T)
+    yaw_rate: np.ndarray  # (B, T)
+    power_mech: np.ndarray  # (B, T) W, Eq. 4
+    xy: np.ndarray  # (B, T, 2) torso position
+    fell: np.ndarray  # (B,) bool: terminated at some step
+    nan: np.ndarray  # (B,) bool
+    reward_terms: dict[str, np.ndarray]  # name -> (B,) episode sums
+    dt: float
+
+
+def run_episode(env: QuadrupedEnv, policy: Callable[[jax.Array], jax.Array], commands: np.ndarray, *,
+                seed: int = 0, rows: dict | None = None) -> Episode:
+    """Run `len(commands)` control steps for bank entries `rows` (default: the env's whole bank).
+
+    `rows` comes from `env.rows_of(bank)`: new designs of the same count reuse the compiled episode.
+    """
+    rows = env.row(jnp.arange(env.bank.size)) if rows is None else rows
+    fn = _episode_fn(env, policy)
+    out = jax.device_get(fn(rows, jnp.asarray(commands, dtype=jnp.float32), jax.random.PRNGKey(seed)))
+    done = np.asarray(out["done"]).T > 0
+    power, xy = np.asarray(out["power"]).T, np.transpose(np.asarray(out["xy"]), (1, 0, 2))
+    finite = np.isfinite(power).all(axis=1) & np.isfinite(xy).all(axis=(1, 2))
+    return Episode(
+        forward_velocity=np.asarray(out["vx"]).T, lateral_velocity=np.asarray(out["vy"]).T,
+        yaw_rate=np.asarray(out["wz"]).T, power_mech=power, xy=xy, fell=done.any(axis=1), nan=~finite,
+        reward_terms={k: np.asarray(v).sum(axis=0) for k, v in out["terms"].items()}, dt=env.dt,
+    )
+
+
+_CACHE: dict[tuple[int, int], Callable] = {}
+
+
+def _episode_fn(env: QuadrupedEnv, policy: Callable) -> Callable:
+    """The jitted episode for (env, policy), compiled once per batch size and episode length."""
+    key = (id(env), id(policy))
+    if key in _CACHE:
+        return _CACHE[key]
+    reset = jax.vmap(env.reset_from, in_axes=(None, 0))  # the same key for every design: CRN
+
+    def one_step(state, command):
+        state = state.replace(info=state.info.replace(command=jnp.broadcast_to(command, state.info.command.shape)))
+        nxt = jax.vmap(env.step)(state, policy(state.obs))
+        data = nxt.pipeline_state
+        out = {
+            "vx": nxt.metrics["forward_velocity"],
+            "vy": jax.vmap(lambda r, v: (r.T @ v)[1])(data.xmat[:, env._torso], data.qvel[:, :3]),
+            "wz": data.qvel[:, 5],
+            "power": motor_power(jnp, data.actuator_force, data.qvel[:, env._dadr]),
+            "xy": data.qpos[:, :2],
+            "done": nxt.done,
+            "terms": {k: nxt.metrics[k] for k in env.config.reward_weights},
+        }
+        return nxt, out
+
+    @jax.jit
+    def episode(rows, commands, key):
+        _, out = jax.lax.scan(one_step, reset(key, rows), commands)
+        return out
+
+    _CACHE[key] = episode
+    return episode

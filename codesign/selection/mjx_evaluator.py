@@ -1,0 +1,78 @@
+"""The MJX evaluator: CoT of a batch of designs under a trained policy, for one task.
+
+All designs of a call see the same noise, pushes and commands (common random numbers, see
+codesign/rollout.py); the policy is deterministic; no domain randomisation (thesis Sec. III-C1:
+DR is not applied in design selection), but the task's disturbances are. CoT per Eq. 2-4 with the
+distance as the torso's path length in the ground plane. A design that falls or turns NaN is flagged
+and gets the task's penalty from the selection loop.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from codesign.selection.evaluator import EvalResult
+from codesign.task import Task
+from robot.energy import P_SYSTEM_W
+
+WH = 3600.0
+
+
+class MjxEvaluator:
+    """`MjxEvaluator(policy_dir, task)(designs (B, 5), seed) -> [EvalResult]`."""
+
+    def __init__(self, policy: str | Path, task: Task):
+        from codesign.env.config import EnvConfig
+        from codesign.evaluation import checkpoint_file
+        from codesign.ppo.export import load_policy
+
+        self.task = task
+        self.policy = load_policy(checkpoint_file(Path(policy)))
+        d = task.disturbances
+        self.config = EnvConfig(
+            domain_randomisation=False, payload_kg=task.payload_kg, kick_velocity=d.kick_velocity_mps,
+            push_interval_steps=d.push_interval_steps,
+            observation_noise=0.065 if d.observation_noise else 0.0,
+            spring_offset_noise_mm=1.0 if d.spring_offset_noise else 0.0,
+        )
+        self._env = None
+        self._size = None
+
+    def _env_for(self, designs: np.ndarray):
+        from codesign.env.bank import build_bank
+        from codesign.env.quadruped import QuadrupedEnv
+
+        bank = build_bank(self.config, designs=designs, randomise_torso=False)
+        if self._env is None or self._size != len(designs):  # one compile per batch size
+            self._env, self._size = QuadrupedEnv(self.config, bank=bank), len(designs)
+        return self._env, self._env.rows_of(bank)
+
+    def __call__(self, designs: np.ndarray, seed: int) -> list[EvalResult]:
+        from codesign.rollout import run_episode
+
+        env, rows = self._env_for(np.asarray(designs, dtype=np.float64))
+        commands = self.task.commands(seed)
+        ep = run_episode(env, self.policy, commands, seed=seed, rows=rows)
+        return [self._result(ep, i) for i in range(len(designs))]
+
+    def _result(self, ep, i: int) -> EvalResult:
+        distance = float(np.linalg.norm(np.diff(ep.xy[i], axis=0), axis=1).sum())
+        steps = ep.power_mech.shape[1]
+        e_mech = float(ep.power_mech[i].sum() * ep.dt)
+        e_total = e_mech + P_SYSTEM_W * steps * ep.dt
+        cot = e_total / distance if distance > 0 else float("inf")
+        return EvalResult(cot=cot, cot_mech=e_mech / distance if distance > 0 else float("inf"),
+                          distance=distance, energy_wh=e_total / WH, fell=bool(ep.fell[i]), nan=bool(ep.nan[i]),
+                          flags=("fell",) if ep.fell[i] else (), energy_mech_wh=e_mech / WH)
+
+
+def install() -> None:
+    """Register under the directory scheme, so `dogger select --policy RUN_DIR` uses it."""
+    from codesign.selection.evaluators import DIRECTORY_SCHEME, register_evaluator
+
+    register_evaluator(DIRECTORY_SCHEME, lambda path, task: MjxEvaluator(path, task))
+
+
+__all__ = ["MjxEvaluator", "install"]
