@@ -21,7 +21,10 @@ def checkpoint_file(policy: Path) -> Path:
     policy = Path(policy)
     if policy.is_file():
         return policy
-    found = list_checkpoints(policy) if policy.is_dir() else []
+    found = []
+    for folder in (policy, policy / "checkpoints"):
+        if folder.is_dir() and not found:
+            found = list_checkpoints(folder)
     if not found:
         raise FileNotFoundError(f"{policy}: no checkpoint found (give a run folder or a checkpoint file)")
     return found[-1]

@@ -68,7 +68,7 @@ def run(preset: str, out: Path, *, config_file: Path | None = None, resume: bool
         if not saved.exists():
             raise ConfigError(f"{out}: nothing to resume (no config.toml); start without --resume")
         ppo, env_cfg, raw = resolve(preset, saved) if config_file is None else (ppo, env_cfg, raw)
-    elif out.exists() and list_checkpoints(out):
+    elif any(d.is_dir() and list_checkpoints(d) for d in (out, out / "checkpoints")):
         raise ConfigError(f"{out} already holds a run; pass --resume to continue it or choose another --out")
     write_config(out, raw)
     env = QuadrupedEnv(env_cfg, seed=ppo.seed)

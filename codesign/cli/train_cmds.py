@@ -61,7 +61,36 @@ def evaluate(
     del np
 
 
+def bundle(
+    policy: Path = typer.Option(..., "--policy", help="A run folder or checkpoint file."),
+    design: str = typer.Option(..., "--design", "-d", help="The design the robot is built to."),
+    out: Path = typer.Option(..., "--out", "-o", help="Bundle directory to create."),
+    force: bool = typer.Option(False, "--force", help="Replace an existing bundle."),
+    meshes: bool = typer.Option(True, "--meshes/--no-meshes", help="Visual meshes in the bundled model."),
+) -> None:
+    """Policy as ONNX (normaliser inside) + deploy.toml + the design's MJCF + checksums, for the robot."""
+    with refusals():
+        import tempfile
+
+        from codesign.bundle import deploy_params_from_spec, write_bundle
+        from codesign.evaluation import checkpoint_file
+        from codesign.ppo.export import policy_arrays
+        from geometry import Design
+        from mjcf_builder.writer import write_model_dir
+
+        d = Design.parse(design)
+        if out.exists() and not force:
+            raise FileExistsError(f"{out} exists; pass --force to replace it")
+        arrays = policy_arrays(checkpoint_file(policy))
+        with tempfile.TemporaryDirectory() as tmp:
+            write_model_dir(d, Path(tmp) / "mjcf", meshes=meshes)
+            write_bundle(arrays, d.as_vector(), deploy_params_from_spec(d), Path(tmp) / "mjcf", out, overwrite=force)
+    console.print(f"bundle for {d.label()} → {out} (policy.onnx, deploy.toml, model/, manifest.json)")
+    console.print(f"try it on emulated motors: dogger robot sim {out} --schedule task1")
+
+
 def register(app: typer.Typer) -> None:
     app.command("train")(train)
+    app.command("bundle")(bundle)
     policy_app.command("eval")(evaluate)
     app.add_typer(policy_app, name="policy")
