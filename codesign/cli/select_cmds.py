@@ -170,3 +170,58 @@ def _report(result: SelectionResult) -> None:
 
 def register(app: typer.Typer) -> None:
     app.command("select")(select_command)
+    app.command("evaluate")(evaluate_cmd)
+
+
+def _chosen_designs(text: str, storage: Optional[str]) -> dict:
+    """Label -> Design for `--designs`: names and 'best' separated by ',' or any specs by ';'."""
+    from geometry import NAMED, Design
+
+    items = [t.strip() for t in (text.split(";") if ";" in text else text.split(","))]
+    if ";" not in text and not all(t.lower() in NAMED or t.lower() in ("best", "d1*", "d2*") for t in items):
+        items = [text]  # one design given as five numbers
+    chosen: dict = {"d1n": Design.named("d1n")}
+    for item in items:
+        if item.lower() == "best":
+            if storage is None:
+                raise ValueError("--designs best needs --storage URL of a selection study")
+            from codesign.comparisons import best_design
+
+            label, design = best_design(storage)
+        else:
+            design = Design.parse(item)
+            label = design.label()
+        chosen[label] = design
+    return chosen
+
+
+def evaluate_cmd(
+    policy: Path = typer.Option(..., "--policy", help="A trained run folder."),
+    task: str = typer.Option(..., "--task", help="task1, task2 or a task TOML."),
+    designs: str = typer.Option("d1n,d2n,d1star,d2star", "--designs",
+                                help="Names, 'best' (needs --storage) or λ1,λ2,λ3,ø,o separated by ';'."),
+    storage: Optional[str] = typer.Option(None, "--storage", help="Study storage for 'best'."),
+    seed: int = typer.Option(0, "--seed"),
+    out: Optional[Path] = typer.Option(None, "--out", help="Write table.md, table.csv and cot.png here."),
+) -> None:
+    """Designs side by side on a task: Δs, E, CoT, CoT_mech and the change vs d1n (Tab. XIV)."""
+    with refusals():
+        from codesign.task import load_task
+        from geometry import parse_designs
+
+        loaded = load_task(task)
+        chosen = _chosen_designs(designs, storage)
+        if not Path(policy).is_dir():
+            raise FileNotFoundError(f"--policy {policy}: not a run folder")
+        from codesign.comparisons import compare
+
+        table, _ = compare(policy, loaded, chosen, seed=seed)
+    console.print(table.to_rich())
+    if out is not None:
+        from codesign.selection.charts import bar_chart_png
+
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "table.md").write_text(table.to_markdown())
+        (out / "table.csv").write_text(table.to_csv())
+        bar_chart_png({loaded.name: table}, out / "cot.png", title=f"CoT change vs d1n, {loaded.name}")
+        console.print(f"wrote {out}/table.md, table.csv, cot.png")

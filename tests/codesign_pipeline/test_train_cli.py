@@ -79,3 +79,19 @@ def test_bundle_from_the_trained_run_runs_on_emulated_motors(trained, tmp_path):
     assert r.exit_code == 0, r.output
     r = runner.invoke(app, ["bundle", "--policy", str(trained), "--design", "d1star", "--out", str(out)])
     assert r.exit_code == 2 and "--force" in r.output
+
+
+def test_evaluate_writes_the_tab_xiv_table_and_chart(trained, tmp_path):
+    task = tmp_path / "short.toml"
+    task.write_text('name = "short"\ndescription = "2 s forward"\nepisode_steps = 100\ncontrol_dt = 0.02\n'
+                    'payload_kg = 0.0\nfriction = 1.0\npenalty = 1000.0\n'
+                    '[[commands.segments]]\nduration_s = 2.0\nvx = 0.5\nvy = 0.0\nyaw = 0.0\n')
+    out = tmp_path / "cmp"
+    r = runner.invoke(app, ["evaluate", "--policy", str(trained), "--task", str(task),
+                            "--designs", "d2n,d1star", "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    text = (out / "table.md").read_text()
+    assert "d1n" in text and "d1star" in text and "CoT" in text
+    assert (out / "cot.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    r = runner.invoke(app, ["evaluate", "--policy", str(trained), "--task", str(task), "--designs", "best"])
+    assert r.exit_code == 2 and "--storage" in r.output
