@@ -171,6 +171,8 @@ def _report(result: SelectionResult) -> None:
 def register(app: typer.Typer) -> None:
     app.command("select")(select_command)
     app.command("evaluate")(evaluate_cmd)
+    app.command("consistency")(consistency_cmd)
+    app.command("specialise")(specialise_cmd)
 
 
 def _chosen_designs(text: str, storage: Optional[str]) -> dict:
@@ -225,3 +227,59 @@ def evaluate_cmd(
         (out / "table.csv").write_text(table.to_csv())
         bar_chart_png({loaded.name: table}, out / "cot.png", title=f"CoT change vs d1n, {loaded.name}")
         console.print(f"wrote {out}/table.md, table.csv, cot.png")
+
+
+def consistency_cmd(
+    policy: Path = typer.Option(..., "--policy", help="A trained run folder."),
+    task: str = typer.Option(..., "--task", help="task1, task2 or a task TOML."),
+    seeds: int = typer.Option(5, "--seeds", help="Selection runs, one per seed (thesis: 5)."),
+    trials: int = typer.Option(1000, "--trials", help="Trials per run (thesis: 1000)."),
+    batch: int = typer.Option(20, "--batch"),
+    startup_trials: int = typer.Option(100, "--startup-trials"),
+    reference: Optional[str] = typer.Option(None, "--reference", help="Design the changes are measured against."),
+    out: Path = typer.Option(Path("runs/consistency"), "--out", help="Folder for the per-seed studies."),
+) -> None:
+    """Consistency of the selection over seeds (thesis Fig. 10, Tab. XVII)."""
+    with refusals():
+        from codesign.comparisons import consistency
+        from codesign.task import load_task
+        from geometry import Design
+
+        loaded = load_task(task)
+        ref = Design.parse(reference) if reference else None
+        if not Path(policy).is_dir():
+            raise FileNotFoundError(f"--policy {policy}: not a run folder")
+        table = consistency(policy, loaded, seeds=seeds, budget=trials, batch=batch,
+                            startup_trials=startup_trials, out=out, reference=ref)
+    console.print(table.to_rich())
+    (out / "consistency.md").write_text(table.to_markdown())
+
+
+def specialise_cmd(
+    policy: Path = typer.Option(..., "--policy", help="The universal policy's run folder."),
+    designs: str = typer.Option("d1n,d2n,d1star,d2star", "--designs"),
+    preset: str = typer.Option("paper", "--preset", help="Hyper-parameters of the specialised runs."),
+    steps: Optional[int] = typer.Option(None, "--steps", help="Override the preset's env steps."),
+    out: Path = typer.Option(Path("runs/specialised"), "--out"),
+    seed: int = typer.Option(0, "--seed"),
+) -> None:
+    """Universal vs specialised policies (thesis Fig. 11, Tab. XVIII): trains one policy per design."""
+    with refusals():
+        from rich.table import Table
+
+        from codesign.comparisons import specialise
+        from codesign.training import resolve
+        from geometry import parse_designs
+
+        chosen = {d.label(): d for d in parse_designs(designs)}
+        resolve(preset, None, {"num_timesteps": steps} if steps else None)  # refuse before training
+        if not Path(policy).is_dir():
+            raise FileNotFoundError(f"--policy {policy}: not a run folder")
+        rows = specialise(policy, chosen, preset=preset, out=out, seed=seed, steps=steps)
+    table = Table(title="π_u vs π_s: episode reward on each design")
+    for col in ("design", "π_u reward", "π_s reward", "π_u vs π_s"):
+        table.add_column(col, justify="right")
+    for r in rows:
+        table.add_row(r["design"], f"{r['universal_reward']:.2f}", f"{r['specialised_reward']:.2f}",
+                      f"{r['change_pct']:+.1f} %")
+    console.print(table)

@@ -55,7 +55,9 @@ def build_bank(config: EnvConfig, *, seed: int = 0, designs: np.ndarray | None =
                randomise_torso: bool | None = None) -> DesignBank:
     """A bank of `config.design_bank_size` random designs, or exactly `designs` (evaluation)."""
     rng = np.random.default_rng(seed)
-    if designs is None:
+    if designs is None and config.fixed_design:
+        d = np.tile(np.asarray(config.fixed_design, dtype=np.float64), (config.design_bank_size, 1))
+    elif designs is None:
         d = sample_designs(config.design_bank_size, rng)
     else:
         d = np.array([x.as_vector() if isinstance(x, Design) else x for x in designs], dtype=np.float64)

@@ -64,6 +64,8 @@ class EnvConfig:
     domain_randomisation: bool = True
     # Designs: a bank of designs drawn uniformly from the box; each reset draws one (see bank.py)
     design_bank_size: int = 16384
+    # A specialised policy (thesis Sec. IV-D2) trains on one design: its five numbers here.
+    fixed_design: tuple[float, ...] = ()
     payload_kg: float = 0.0
     reward_weights: dict[str, float] = dataclasses.field(default_factory=lambda: dict(REWARD_WEIGHTS))
 
@@ -91,6 +93,12 @@ class EnvConfig:
         if unknown:
             raise EnvConfigError(f"env.reward_weights: unknown term(s) {', '.join(unknown)}; "
                                  f"terms: {', '.join(REWARD_WEIGHTS)}")
+        if self.fixed_design:
+            from geometry.design import Design
+
+            if len(self.fixed_design) != 5:
+                raise EnvConfigError(f"env.fixed_design must be 5 numbers λ1,λ2,λ3,ø,o, got {self.fixed_design!r}")
+            Design.from_vector(self.fixed_design)  # the design box's refusals
         if self.torso_mass_scale[0] <= 0 or self.torso_inertia_scale[0] <= 0:
             raise EnvConfigError("env.torso_mass_scale and torso_inertia_scale must be positive")
 
@@ -108,6 +116,10 @@ class EnvConfig:
                 if not isinstance(value, dict):
                     raise EnvConfigError("env.reward_weights must be a table of term = weight")
                 kwargs[key] = {**REWARD_WEIGHTS, **{k: float(v) for k, v in value.items()}}
+            elif key == "fixed_design":
+                if not isinstance(value, list) or not all(isinstance(v, (int, float)) for v in value):
+                    raise EnvConfigError(f"env.fixed_design must be a list of 5 numbers, got {value!r}")
+                kwargs[key] = tuple(float(v) for v in value)
             elif isinstance(default, tuple):
                 if not isinstance(value, list) or len(value) != len(default):
                     raise EnvConfigError(f"env.{key} must be a list of {len(default)} numbers, got {value!r}")

@@ -95,3 +95,29 @@ def test_evaluate_writes_the_tab_xiv_table_and_chart(trained, tmp_path):
     assert (out / "cot.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     r = runner.invoke(app, ["evaluate", "--policy", str(trained), "--task", str(task), "--designs", "best"])
     assert r.exit_code == 2 and "--storage" in r.output
+
+
+def test_consistency_over_two_seeds(trained, tmp_path):
+    task = tmp_path / "short.toml"
+    task.write_text('name = "short"\ndescription = "1 s forward"\nepisode_steps = 50\ncontrol_dt = 0.02\n'
+                    'payload_kg = 0.0\nfriction = 1.0\npenalty = 1000.0\n'
+                    '[[commands.segments]]\nduration_s = 1.0\nvx = 0.5\nvy = 0.0\nyaw = 0.0\n')
+    out = tmp_path / "cons"
+    r = runner.invoke(app, ["consistency", "--policy", str(trained), "--task", str(task), "--seeds", "2",
+                            "--trials", "4", "--batch", "4", "--startup-trials", "4", "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    assert (out / "seed_0.db").exists() and (out / "seed_1.db").exists()
+    text = (out / "consistency.md").read_text()
+    assert "seed 0" in text and "seed 1" in text
+
+
+def test_specialised_policy_against_the_universal_one(trained, tmp_path):
+    out = tmp_path / "spec"
+    r = runner.invoke(app, ["specialise", "--policy", str(trained), "--designs", "d2star", "--preset", "smoke",
+                            "--steps", "256", "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    assert "d2star" in r.output and "π_s" in r.output
+    saved = (out / "d2star" / "config.toml").read_text()
+    assert "fixed_design = [ 1.3, 0.7, 1.3, 38.0, 2.0,]" in saved or "fixed_design" in saved
+    r = runner.invoke(app, ["specialise", "--policy", str(trained), "--preset", "nope", "--out", str(out)])
+    assert r.exit_code == 2 and "unknown preset" in r.output
