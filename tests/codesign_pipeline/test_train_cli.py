@@ -121,3 +121,22 @@ def test_specialised_policy_against_the_universal_one(trained, tmp_path):
     assert "fixed_design = [ 1.3, 0.7, 1.3, 38.0, 2.0,]" in saved or "fixed_design" in saved
     r = runner.invoke(app, ["specialise", "--policy", str(trained), "--preset", "nope", "--out", str(out)])
     assert r.exit_code == 2 and "unknown preset" in r.output
+
+
+def test_bundle_onnx_equals_the_jax_policy(trained, tmp_path):
+    """onnxruntime on the bundle's policy.onnx vs the trainer's jitted policy: 1000 random observations."""
+    import numpy as np
+    import onnxruntime as ort
+
+    from codesign.evaluation import checkpoint_file
+    from codesign.ppo.export import load_policy
+
+    out = tmp_path / "b"
+    r = runner.invoke(app, ["bundle", "--policy", str(trained), "--design", "d2n", "--out", str(out), "--no-meshes"])
+    assert r.exit_code == 0, r.output
+    obs = np.random.default_rng(0).normal(0.0, 2.0, size=(1000, 540)).astype(np.float32)
+    session = ort.InferenceSession(str(out / "policy.onnx"), providers=["CPUExecutionProvider"])
+    onnx_out = session.run(["action"], {"obs": obs})[0]
+    jax_out = np.asarray(load_policy(checkpoint_file(trained))(obs))
+    assert onnx_out.shape == (1000, 12)
+    assert np.abs(onnx_out - jax_out).max() < 1e-5
