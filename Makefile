@@ -14,11 +14,10 @@ $(STAMP): pyproject.toml requirements.lock
 	$(PY) -m pip install -q --disable-pip-version-check -c requirements.lock -e '.[all,dev]'
 	touch $(STAMP)
 
-# Until the co-design study lands (issue 7) the demo runs the stages that exist, end to end on
-# the CPU: print files and the MuJoCo model of the task-1 design d1* (Tab. XII).
+# The main job: a co-design study on the CPU (smoke scale: train, select, evaluate, print files,
+# bundle, report). A policy trained for minutes on a CPU does not walk; see README.
 demo: install
-	$(VENV)/bin/dogger export --design d1star --out runs/demo/d1star/print --force
-	$(VENV)/bin/dogger mjcf --design d1star --out runs/demo/d1star/mjcf --force
+	$(VENV)/bin/dogger study run codesign/studies/smoke.toml --out runs/demo
 
 test: install
 	$(PY) -m pytest -q

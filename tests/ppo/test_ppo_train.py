@@ -37,7 +37,7 @@ def test_point_mass_learns_to_track_velocity():
 
 
 def _tensorboard_tags(folder):
-    from tensorboardX.proto import event_pb2
+    event_pb2 = pytest.importorskip("tensorboardX.proto.event_pb2")  # absent on the GPU machine
 
     tags, steps = set(), set()
     for path in folder.rglob("events.out.tfevents.*"):
@@ -61,11 +61,14 @@ def test_logging_progress_fn_and_history(fast_run):
                 "episode/return", "episode/length", "perf/steps_per_s"):
         assert key in calls[-1][1]
     assert "eval/episode_return" in calls[2][1] and "eval/episode_return" not in calls[1][1]
+    assert np.isfinite(result.metrics["loss/total"])
+
+
+def test_tensorboard_has_every_metric(fast_run):
     tags, steps = _tensorboard_tags(fast_run["out"] / "tb")
     assert {"reward/match", "episode/return", "episode/length", "loss/policy", "loss/value", "perf/steps_per_s",
-            "eval/episode_return", "policy/action_std"} <= tags
-    assert {128, 768} <= steps
-    assert np.isfinite(result.metrics["loss/total"])
+            "perf/compile_s", "eval/episode_return", "policy/action_std"} <= tags
+    assert {0, 128, 768} <= steps
 
 
 def test_out_dir_with_checkpoints_needs_resume(fast_run, tmp_path):
@@ -79,7 +82,7 @@ def test_out_dir_with_checkpoints_needs_resume(fast_run, tmp_path):
                                   np.asarray(fast_run["result"].params.policy["params"]["output"]["kernel"]))
 
 
-def test_run_logger_progress_and_purge_on_resume(tmp_path):
+def test_run_logger_progress_bar_and_events(tmp_path):
     from codesign.ppo.logger import RunLogger
 
     logger = RunLogger(tmp_path, total_steps=1000, start_steps=0, tensorboard=True, progress_bar=True)

@@ -1,0 +1,74 @@
+"""The study's MJX evaluators: one compile per task, padded batches, recorded episodes.
+
+`MjxEvaluator` compiles its episode once per batch size. A study asks every round in batches of
+`study.batch` (start-up rounds too) and `PaddedEvaluator` pads a short last round, or the
+comparison of the evaluate stage, to that size with copies of its last design, so each task costs
+one compile. Every design of one call starts from the same key (common random numbers), so a
+design's result does not depend on the other designs of its batch.
+
+`evaluator_for` keeps the evaluators of this process by (checkpoint sha256, task digest, batch):
+a resumed or second study in the same process (the tests, a notebook) reuses the compile.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from codesign.selection.evaluator import EvalResult
+from codesign.selection.mjx_evaluator import MjxEvaluator
+from codesign.task import Task
+
+
+class RecordingEvaluator(MjxEvaluator):
+    """An `MjxEvaluator` that keeps the last call's `codesign.rollout.Episode` (for tracking curves)."""
+
+    last_episode = None
+
+    def __call__(self, designs: np.ndarray, seed: int) -> list[EvalResult]:
+        from codesign.rollout import run_episode
+
+        env, rows = self._env_for(np.asarray(designs, dtype=np.float64))
+        ep = run_episode(env, self.policy, self.task.commands(seed), seed=seed, rows=rows)
+        self.last_episode = ep
+        return [self._result(ep, i) for i in range(len(designs))]
+
+
+class PaddedEvaluator:
+    """Evaluate any number of designs in chunks of exactly `batch` rows (padding with the last)."""
+
+    def __init__(self, inner: RecordingEvaluator, batch: int) -> None:
+        self.inner, self.batch = inner, int(batch)
+
+    def run(self, designs: np.ndarray, seed: int) -> tuple[list[EvalResult], np.ndarray]:
+        """(results, forward velocity (n, T)) of n designs."""
+        designs = np.asarray(designs, dtype=np.float64).reshape(-1, 5)
+        n = len(designs)
+        results: list[EvalResult] = []
+        vx: list[np.ndarray] = []
+        for start in range(0, n, self.batch):
+            chunk = designs[start:start + self.batch]
+            k = len(chunk)
+            if k < self.batch:
+                chunk = np.concatenate([chunk, np.repeat(chunk[-1:], self.batch - k, axis=0)])
+            results += list(self.inner(chunk, seed))[:k]
+            vx.append(np.asarray(self.inner.last_episode.forward_velocity)[:k])
+        return results, np.concatenate(vx, axis=0)
+
+    def __call__(self, designs: np.ndarray, seed: int) -> list[EvalResult]:
+        return self.run(designs, seed)[0]
+
+
+_CACHE: dict[tuple[str, str, int], PaddedEvaluator] = {}
+
+
+def evaluator_for(checkpoint: Path, checkpoint_sha: str, task: Task, batch: int) -> PaddedEvaluator:
+    key = (checkpoint_sha, task.digest(), int(batch))
+    if key not in _CACHE:
+        _CACHE[key] = PaddedEvaluator(RecordingEvaluator(Path(checkpoint), task), batch)
+    return _CACHE[key]
+
+
+def clear_cache() -> None:
+    _CACHE.clear()

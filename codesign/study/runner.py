@@ -1,0 +1,402 @@
+"""`run_study`: the six stages of a co-design study, each skipped when its outputs are valid.
+
+    policy   → DIR/policy/     trained run folder (policy = "train") or policy.json naming the policy
+    select   → DIR/select/     <task>.db (Optuna SQLite), <task>.json (best design, every trial)
+    evaluate → DIR/evaluate/   <task>.json/.csv/.md (comparison vs the baseline), <task>_tracking.npz
+    export   → DIR/export/     <task>/print (STL, 3MF, STEP, manifest), <task>/mjcf (model folder)
+    bundle   → DIR/bundle/     <task>/ (ONNX policy, deploy.toml, model/, manifest.json)
+    report   → DIR/report/     index.html and its PNGs
+
+A stage works in DIR/.partial/<stage>/ and is renamed into place when complete, then recorded in
+DIR/stages.json (see `state`). The select stage keeps its partial folder across an interruption
+(its Optuna storages: finished trials are not evaluated again); the policy stage resumes training
+from its last checkpoint; the other stages start over.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import math
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from codesign.study import state
+from codesign.study.spec import POLICY_PACKAGED, StudyError, StudySpec, load_study, packaged_policy_dir
+
+log = logging.getLogger(__name__)
+
+STAGE_NAMES = ("policy", "select", "evaluate", "export", "bundle", "report")
+UPSTREAM: dict[str, list[str]] = {
+    "policy": [],
+    "select": ["policy"],
+    "evaluate": ["policy", "select"],
+    "export": ["select"],
+    "bundle": ["policy", "select", "export"],
+    "report": ["policy", "select", "evaluate", "export", "bundle"],
+}
+# Files left out of a stage's digest: they embed a creation time (the rest is deterministic).
+_VOLATILE = (".3mf", ".step", "manifest.json", ".db", ".npz", ".ckpt")
+
+
+def _stable(rel: str) -> bool:
+    return not rel.endswith(_VOLATILE) and not rel.startswith("tb/")
+
+
+Hook = Callable[[str, dict[str, Any]], None]
+Say = Callable[[str], None]
+
+
+@dataclasses.dataclass
+class StageOutcome:
+    name: str
+    status: str  # "ran" | "skipped"
+    seconds: float
+    reason: str = ""
+
+
+@dataclasses.dataclass
+class StudyResult:
+    root: Path
+    outcomes: list[StageOutcome]
+    selected: dict[str, dict[str, Any]]  # task -> select summary (best design, value, ...)
+
+    @property
+    def report(self) -> Path:
+        return self.root / "report" / "index.html"
+
+
+class Context:
+    """What the stages share: the spec, the folder, the loaded tasks, hooks and messages."""
+
+    def __init__(self, spec: StudySpec, folder: state.StudyFolder, say: Say, hook: Hook | None) -> None:
+        self.spec, self.folder, self.root = spec, folder, folder.root
+        self.tasks = spec.load_tasks()
+        self.say = say
+        self._hook = hook
+
+    def hook(self, point: str, **info: Any) -> None:
+        if self._hook is not None:
+            self._hook(point, info)
+
+    # ----- the policy, once the policy stage has run ------------------------------------------
+    def policy_info(self) -> dict[str, Any]:
+        return json.loads((self.root / "policy" / "policy.json").read_text())
+
+    def checkpoint(self) -> Path:
+        info = self.policy_info()
+        ckpt = Path(info["checkpoint"])
+        return ckpt if ckpt.is_absolute() else self.root / "policy" / ckpt
+
+    def policy_tag(self) -> str:
+        return f"sha256:{self.policy_info()['sha256'][:16]}"
+
+    def evaluator(self, task):
+        from codesign.study.evaluators import evaluator_for
+
+        return evaluator_for(self.checkpoint(), self.policy_info()["sha256"], task, self.spec.batch)
+
+    def selected(self) -> dict[str, dict[str, Any]]:
+        return {t.name: json.loads((self.root / "select" / f"{t.name}.json").read_text()) for t in self.tasks}
+
+
+def selected_label(task_name: str) -> str:
+    return f"{task_name}*"
+
+
+# ----- stages -------------------------------------------------------------------------------
+
+
+def stage_policy(ctx: Context, work: Path) -> dict[str, Any]:
+    from codesign.evaluation import checkpoint_file
+
+    spec = ctx.spec
+    if spec.trains:
+        import tomli_w
+
+        from codesign import training
+
+        cfg = None
+        if spec.training_tables():
+            cfg = work / "study_overrides.toml"
+            cfg.write_bytes(tomli_w.dumps(spec.training_tables()).encode())
+        resume = (work / "config.toml").exists()
+        if resume:
+            ctx.say("  continuing the interrupted training run")
+
+        def progress(steps: int, metrics: dict[str, float]) -> None:
+            ret = metrics.get("episode/return")
+            ctx.say(f"  train {steps:,} env steps" + (f", return {ret:.4g}" if ret is not None else ""))
+            ctx.hook("policy", env_steps=steps)
+
+        result = training.run(spec.preset, work, config_file=cfg, overrides=spec.training_overrides(),
+                              resume=resume, progress_fn=progress)
+        ckpt = checkpoint_file(work)
+        info = {"source": "train", "preset": spec.preset, "checkpoint": ckpt.relative_to(work).as_posix(),
+                "env_steps": int(result.env_steps), "sha256": state.sha256_file(ckpt)}
+    else:
+        source = packaged_policy_dir(spec.source) if spec.policy == POLICY_PACKAGED else Path(spec.policy)
+        ckpt = checkpoint_file(source).resolve()
+        info = {"source": str(source), "checkpoint": str(ckpt), "sha256": state.sha256_file(ckpt)}
+    state.write_json(work / "policy.json", info)
+    return {"checkpoint_sha256": info["sha256"]}
+
+
+def _policy_still_valid(ctx: Context) -> tuple[bool, str]:
+    """A referenced (not trained) policy must still be the checkpoint the study used."""
+    info = ctx.policy_info()
+    if info.get("source") == "train":
+        return True, ""
+    ckpt = Path(info["checkpoint"])
+    if not ckpt.is_file():
+        return False, f"the policy checkpoint {ckpt} is gone"
+    if state.sha256_file(ckpt) != info["sha256"]:
+        return False, f"the policy checkpoint {ckpt} changed"
+    return True, ""
+
+
+def _finite(x: Any) -> Any:
+    return float(x) if isinstance(x, (int, float)) and math.isfinite(x) else None
+
+
+def stage_select(ctx: Context, work: Path) -> dict[str, Any]:
+    import optuna
+
+    from codesign.selection import BatchPlan, SamplerConfig, open_storage, select, workers
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    spec = ctx.spec
+    out: dict[str, Any] = {}
+    for task in ctx.tasks:
+        db = (work / f"{task.name}.db").resolve()
+        handle = open_storage(f"sqlite:///{db}", stale_callback=workers.retry_callback(1))
+
+        def progress(p, task=task) -> None:
+            best = f"{p.best_value:.2f} J/m (#{p.best_trial})" if p.best_trial is not None else "—"
+            ctx.say(f"  select {task.name}: {p.n_complete}/{p.budget} trials, best CoT {best}")
+            ctx.hook("select", task=task.name, n_complete=p.n_complete)
+
+        try:
+            result = select(ctx.evaluator(task), task, budget=spec.trials, storage=handle,
+                            study_name=task.name, seed=spec.seed,
+                            plan=BatchPlan(batch_size=spec.batch, startup_batch=spec.batch),
+                            sampler=SamplerConfig(n_startup_trials=spec.startup_trials),
+                            policy=ctx.policy_tag(), progress=progress)
+            study = optuna.load_study(study_name=task.name, storage=handle.storage)
+            trials = [{"number": t.number, "state": t.state.name, "value": _finite(t.value),
+                       "params": {k: float(v) for k, v in t.params.items()},
+                       "design": t.user_attrs.get("design"), "failed": t.user_attrs.get("failed") or False,
+                       "cot": (t.user_attrs.get("eval") or {}).get("cot")}
+                      for t in study.trials]
+        finally:
+            _close_sqlite(handle, db)
+        summary = {
+            "task": task.name, "task_digest": task.digest(), "seed": spec.seed, "storage": f"{task.name}.db",
+            "study_name": task.name, "n_complete": result.n_complete, "best_trial": result.best_trial,
+            "best_value": result.best_value, "best_design": result.best_design.as_vector().tolist(),
+            "best_params": result.best_params, "best_is_penalty": result.best_is_penalty,
+            "n_failed_designs": result.n_failed_designs, "penalty": task.penalty, "trials": trials,
+        }
+        state.write_json(work / f"{task.name}.json", summary)
+        out[task.name] = {"best_value": result.best_value, "best_design": summary["best_design"]}
+    return out
+
+
+def _close_sqlite(handle, db: Path) -> None:
+    """Close the storage's connections and fold SQLite's write-ahead log into the database file, so
+    DIR/select/<task>.db is one self-contained file (copyable, openable read-only)."""
+    import sqlite3
+
+    engine = getattr(handle.storage, "engine", None)
+    if engine is not None:
+        engine.dispose()
+    try:
+        con = sqlite3.connect(db)
+        try:
+            con.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+            con.execute("PRAGMA journal_mode=DELETE")
+        finally:
+            con.close()
+    except sqlite3.Error as exc:  # another process still has it open: it stays in WAL mode
+        log.warning("%s: could not leave WAL mode (%s)", db, exc)
+
+
+def stage_evaluate(ctx: Context, work: Path) -> dict[str, Any]:
+    from codesign.selection.reports import comparison_table
+
+    spec = ctx.spec
+    selected = ctx.selected()
+    out: dict[str, Any] = {}
+    for task in ctx.tasks:
+        labels = [lab for lab, _ in spec.designs_to_compare] + [selected_label(task.name)]
+        vectors = [list(v) for _, v in spec.designs_to_compare] + [selected[task.name]["best_design"]]
+        results, vx = ctx.evaluator(task).run(np.array(vectors), spec.seed)
+        by_label = dict(zip(labels, results, strict=True))
+        title = f"{task.name}: simulation, seed {spec.seed}, {task.episode_steps} steps"
+        table = comparison_table(by_label, baseline=spec.baseline, title=title)
+        rows = [{k: (_finite(v) if isinstance(v, float) else v) for k, v in r.items()} for r in table.rows]
+        data = {
+            "task": task.name, "seed": spec.seed, "episode_steps": task.episode_steps,
+            "baseline": spec.baseline, "title": table.title,
+            "designs": {lab: {"vector": vec, **res.as_attrs(), "failed": res.failed}
+                        for lab, vec, res in zip(labels, vectors, results, strict=True)},
+            "rows": rows,
+            "selected": {"label": selected_label(task.name),
+                         "cot_in_select": selected[task.name]["best_value"]},
+        }
+        state.write_json(work / f"{task.name}.json", data)
+        (work / f"{task.name}_comparison.csv").write_text(table.to_csv())
+        (work / f"{task.name}_comparison.md").write_text(f"# {table.title}\n\n" + table.to_markdown())
+        np.savez(work / f"{task.name}_tracking.npz", forward_velocity=vx, commands=task.commands(spec.seed),
+                 labels=np.array(labels), dt=np.array(task.control_dt))
+        out[task.name] = {lab: r["cot_change_pct"] for lab, r in zip(labels, rows, strict=True)}
+        ctx.say(f"  evaluate {task.name}: " + ", ".join(
+            f"{r['design']} CoT {r['cot']:.2f}" if r["cot"] is not None else f"{r['design']} CoT —"
+            for r in rows))
+    return out
+
+
+def _design(vector: list[float]):
+    from geometry.design import Design
+
+    return Design.from_vector(vector)
+
+
+def stage_export(ctx: Context, work: Path) -> dict[str, Any]:
+    from mjcf_builder.writer import write_model_dir
+    from printable.export import export_design
+
+    out: dict[str, Any] = {}
+    for name, sel in ctx.selected().items():
+        design = _design(sel["best_design"])
+        manifest = export_design(design, work / name / "print")
+        ctx.say(f"  export {name}: {design.label()} print files ({len(manifest['parts'])} parts)")
+        ctx.hook("export", task=name, written="print")
+        summary = write_model_dir(design, work / name / "mjcf")
+        ctx.hook("export", task=name, written="mjcf")
+        out[name] = {"design": design.as_vector().tolist(), "parts": len(manifest["parts"]),
+                     "total_mass_kg": summary["total_mass_kg"]}
+    return out
+
+
+def stage_bundle(ctx: Context, work: Path) -> dict[str, Any]:
+    from codesign.bundle import deploy_params_from_spec, write_bundle
+    from codesign.ppo.export import policy_arrays
+    from robot.bundle import load_bundle
+
+    arrays = policy_arrays(ctx.checkpoint())
+    out: dict[str, Any] = {}
+    for name, sel in ctx.selected().items():
+        design = _design(sel["best_design"])
+        path = write_bundle(arrays, design.as_vector(), deploy_params_from_spec(design),
+                            ctx.root / "export" / name / "mjcf", work / name)
+        load_bundle(path)
+        ctx.say(f"  bundle {name}: {design.label()} → bundle/{name}")
+        out[name] = {"design": design.as_vector().tolist()}
+    return out
+
+
+def stage_report(ctx: Context, work: Path) -> dict[str, Any]:
+    from codesign.study.report import build_report
+
+    return build_report(ctx, work)
+
+
+STAGES: dict[str, Callable[[Context, Path], dict[str, Any]]] = {
+    "policy": stage_policy, "select": stage_select, "evaluate": stage_evaluate,
+    "export": stage_export, "bundle": stage_bundle, "report": stage_report,
+}
+
+
+# ----- the study ----------------------------------------------------------------------------
+
+
+def _task_files(spec: StudySpec) -> tuple[list[str], dict[str, str]]:
+    """Task references for the folder's study.toml and the task files to copy into DIR/tasks/."""
+    from codesign.task import BUILTIN_TASKS
+
+    refs, files = [], {}
+    for ref, name in zip(spec.tasks, spec.task_names, strict=True):
+        if ref in BUILTIN_TASKS:
+            refs.append(ref)
+        else:
+            files[name] = Path(ref).read_text()
+            refs.append(f"tasks/{name}.toml")
+    return refs, files
+
+
+def run_study(spec: StudySpec, out: str | Path, *, say: Say = print, hook: Hook | None = None,
+              until: str | None = None, redo: tuple[str, ...] = ()) -> StudyResult:
+    """Run (or continue) the study `spec` in the folder `out`.
+
+    Args:
+      spec: a validated study (`load_study`).
+      out: the study folder; created, or continued if it holds this study.
+      say: where progress lines go.
+      hook: `hook(point, info)` called inside the stages (tests use it to interrupt a study).
+      until: stop after this stage.
+      redo: stages to run again even if valid (later stages follow when their inputs change).
+
+    Raises:
+      StudyError: the folder holds another study, version or robot spec; or it is in use.
+    """
+    for name in (*redo, *([until] if until else [])):
+        if name not in STAGE_NAMES:
+            raise StudyError(f"unknown stage {name!r}; stages: {', '.join(STAGE_NAMES)}")
+    folder = state.StudyFolder(Path(out).resolve(), spec)
+    new = folder.check()
+    with folder.lock():
+        if new:
+            refs, files = _task_files(spec)
+            folder.create(spec.to_toml(refs), files)
+        ctx = Context(spec, folder, say, hook)
+        outcomes: list[StageOutcome] = []
+        last = STAGE_NAMES.index(until) if until else len(STAGE_NAMES) - 1
+        for i, name in enumerate(STAGE_NAMES[: last + 1]):
+            inputs = folder.inputs_hash(name, UPSTREAM[name])
+            ok, why = folder.is_valid(name, inputs, _stable)
+            if ok and name == "policy":
+                ok, why = _policy_still_valid(ctx)
+            if ok and name in redo:
+                ok, why = False, "--redo"
+            if ok:
+                say(f"[{i + 1}/{len(STAGE_NAMES)}] {name}: skipped (done, inputs unchanged)")
+                outcomes.append(StageOutcome(name, "skipped", 0.0))
+                continue
+            say(f"[{i + 1}/{len(STAGE_NAMES)}] {name}: running ({why})")
+            if folder.entry(name) is not None:
+                folder.forget(name)
+            work = folder.fresh_partial(name, inputs, keep_matching=name in ("policy", "select"))
+            tic = time.perf_counter()
+            info = STAGES[name](ctx, work)
+            seconds = time.perf_counter() - tic
+            folder.commit(name, inputs, work, keep=_stable, seconds=seconds, info=info)
+            say(f"[{i + 1}/{len(STAGE_NAMES)}] {name}: done in {seconds:.1f} s")
+            outcomes.append(StageOutcome(name, "ran", seconds, why))
+        selected = ctx.selected() if folder.entry("select") else {}
+    return StudyResult(folder.root, outcomes, selected)
+
+
+def resume_study(root: str | Path, **kwargs: Any) -> StudyResult:
+    """Continue the study in `root` from its own study.toml (same checks as `run_study`)."""
+    root = Path(root)
+    if state.StudyFolder.read_record(root) is None:
+        raise StudyError(f"{root} is not a study folder (no {state.STAGES_FILE}); "
+                         "start one with `dogger study run STUDY.toml --out DIR`")
+    spec = load_study(root / state.SPEC_FILE)
+    return run_study(spec, root, **kwargs)
+
+
+def status(root: str | Path) -> list[dict[str, Any]]:
+    """The recorded stages of a study folder (for `dogger study status`)."""
+    record = state.StudyFolder.read_record(Path(root))
+    if record is None:
+        raise StudyError(f"{root} is not a study folder (no {state.STAGES_FILE})")
+    stages = record.get("stages", {})
+    return [{"stage": n, "done": n in stages, "finished": stages.get(n, {}).get("finished"),
+             "seconds": stages.get(n, {}).get("seconds")} for n in STAGE_NAMES]

@@ -1,0 +1,262 @@
+"""`dogger study`: the smoke study end to end, skipping, resuming after a kill, refusing other folders,
+and the report in headless Chromium."""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+pytest.importorskip("jax")
+pytest.importorskip("optuna")
+
+from codesign.cli import app  # noqa: E402
+from codesign.study import STAGE_NAMES, load_study, resume_study, run_study  # noqa: E402
+from codesign.study import state as study_state  # noqa: E402
+
+runner = CliRunner()
+PNG = b"\x89PNG\r\n\x1a\n"
+SMOKE = Path(__file__).resolve().parents[2] / "codesign" / "studies" / "smoke.toml"
+
+
+def flat(text: str) -> str:
+    return " ".join(text.split())
+
+
+def images_of(index: Path) -> list[str]:
+    return re.findall(r'<img src="([^"]+)"', index.read_text())
+
+
+def assert_png(path: Path) -> None:
+    data = path.read_bytes()
+    assert data[:8] == PNG, path
+    from PIL import Image
+
+    with Image.open(path) as im:
+        im.verify()
+    with Image.open(path) as im:
+        assert im.size[0] > 10 and im.size[1] > 10
+
+
+def test_smoke_study_runs_every_stage_and_writes_every_output(smoke_study):
+    root, out = smoke_study["dir"], flat(smoke_study["output"])
+    for i, stage in enumerate(STAGE_NAMES, start=1):
+        assert f"[{i}/6] {stage}: done in" in out
+    record = json.loads((root / "stages.json").read_text())
+    assert list(record["stages"]) == list(STAGE_NAMES)
+    for stage, entry in record["stages"].items():
+        for rel in entry["files"]:
+            assert (root / stage / rel).is_file(), (stage, rel)
+    assert not any((root / ".partial").iterdir())
+
+    # policy: the trained run folder
+    policy = json.loads((root / "policy" / "policy.json").read_text())
+    assert policy["source"] == "train" and policy["env_steps"] == 512
+    assert (root / "policy" / "config.toml").is_file() and (root / "policy" / policy["checkpoint"]).is_file()
+    # select: the Optuna storage (one self-contained SQLite file) and the summary
+    sel = json.loads((root / "select" / "task1.json").read_text())
+    assert sel["n_complete"] == 4 and len([t for t in sel["trials"] if t["state"] == "COMPLETE"]) == 4
+    assert not list((root / "select").glob("*-wal"))
+    import optuna
+
+    study = optuna.load_study(study_name="task1", storage=f"sqlite:///{root / 'select' / 'task1.db'}")
+    assert len(study.trials) == 4
+    # evaluate: the same evaluator and seed as the selection give the same CoT for the same design,
+    # although the design sits elsewhere in a padded batch (common random numbers)
+    ev = json.loads((root / "evaluate" / "task1.json").read_text())
+    assert list(ev["designs"]) == ["d1n", "d2n", "task1*"]
+    best = next(t for t in sel["trials"] if t["number"] == sel["best_trial"])
+    assert ev["designs"]["task1*"]["cot"] == pytest.approx(best["cot"], rel=1e-9)
+    assert ev["designs"]["task1*"]["vector"] == pytest.approx(sel["best_design"])
+    csv = (root / "evaluate" / "task1_comparison.csv").read_text().splitlines()
+    assert csv[0].startswith("design,distance_m")
+    assert [r.split(",")[0] for r in csv[1:]] == ["d1n", "d2n", "task1*"]
+    # export: print files and the model folder
+    manifest = json.loads((root / "export" / "task1" / "print" / "manifest.json").read_text())
+    assert list(manifest["design"].values()) == pytest.approx(sel["best_design"])
+    assert len(list((root / "export" / "task1" / "print").glob("*.stl"))) == len(manifest["parts"])
+    import mujoco
+
+    mujoco.MjModel.from_xml_path(str(root / "export" / "task1" / "mjcf" / "scene.xml"))
+    # bundle: loads with the robot runtime's loader and carries the selected design
+    from robot.bundle import load_bundle
+
+    b = load_bundle(root / "bundle" / "task1")
+    assert list(b.config.design.vector) == pytest.approx(sel["best_design"])
+    # report: every image it shows is a PNG next to it
+    index = root / "report" / "index.html"
+    imgs = images_of(index)
+    assert {"designs_radar.png", "cot_change.png", "history_task1.png", "tracking_task1.png"} <= set(imgs)
+    for src in imgs:
+        assert_png(index.parent / src)
+    assert "selected designs" in out and "report:" in out
+
+
+def test_a_finished_study_is_skipped_stage_by_stage(smoke_study):
+    root = smoke_study["dir"]
+    before = (root / "stages.json").read_bytes()
+    tic = time.perf_counter()
+    r = runner.invoke(app, ["study", "resume", str(root)])
+    assert r.exit_code == 0, r.output
+    for i, stage in enumerate(STAGE_NAMES, start=1):
+        assert f"[{i}/6] {stage}: skipped" in r.output
+    assert time.perf_counter() - tic < 60
+    assert (root / "stages.json").read_bytes() == before
+    r = runner.invoke(app, ["study", "status", str(root)])
+    assert r.exit_code == 0 and r.output.count("yes") == 6
+
+
+def test_a_damaged_output_reruns_only_what_depends_on_it(smoke_study, tmp_path):
+    copy = tmp_path / "copy"
+    shutil.copytree(smoke_study["dir"], copy)
+    next((copy / "export" / "task1" / "print").glob("*.stl")).unlink()
+    (copy / "report" / "cot_change.png").write_bytes(b"not a png")
+    lines: list[str] = []
+    result = resume_study(copy, say=lines.append)
+    status = {o.name: o.status for o in result.outcomes}
+    assert status == {"policy": "skipped", "select": "skipped", "evaluate": "skipped", "export": "ran",
+                      "bundle": "skipped", "report": "ran"}, lines
+    # the export is deterministic, so the bundle built from it stays valid
+    assert any("export: running" in line and "missing" in line for line in lines)
+    assert_png(copy / "report" / "cot_change.png")
+
+
+def _other_spec(tmp_path: Path, **changes: str) -> Path:
+    text = SMOKE.read_text()
+    for key, value in changes.items():
+        text, n = re.subn(rf"^{key} = .*$", f"{key} = {value}", text, flags=re.M)
+        assert n == 1, key
+    out = tmp_path / "other.toml"
+    out.write_text(text)
+    return out
+
+
+def test_another_spec_version_or_robot_spec_is_refused(smoke_study, tmp_path, monkeypatch):
+    root = smoke_study["dir"]
+    before = {p: p.read_bytes() for p in (root / "stages.json", root / "study.toml")}
+    r = runner.invoke(app, ["study", "run", str(_other_spec(tmp_path, seed="1")), "--out", str(root)])
+    assert r.exit_code == 2
+    assert "holds another study (seed: 0 there, 1 here)" in flat(r.output)
+    assert "dogger study resume" in r.output
+    # an edited copy of the folder's own study file is another study too
+    copy = tmp_path / "copy"
+    shutil.copytree(root, copy)
+    (copy / "study.toml").write_text((copy / "study.toml").read_text().replace("trials = 4", "trials = 8"))
+    r = runner.invoke(app, ["study", "resume", str(copy)])
+    assert r.exit_code == 2 and "trials: 4 there, 8 here" in flat(r.output)
+    monkeypatch.setattr(study_state, "package_version", lambda: "0.0.0-other")
+    r = runner.invoke(app, ["study", "resume", str(root)])
+    assert r.exit_code == 2 and "was made by dogger-codesign 0.1.0, this is 0.0.0-other" in flat(r.output)
+    monkeypatch.undo()
+    monkeypatch.setattr(study_state, "robot_spec_sha256", lambda: "f" * 64)
+    r = runner.invoke(app, ["study", "resume", str(root)])
+    assert r.exit_code == 2 and "was made for robot spec" in flat(r.output)
+    assert {p: p.read_bytes() for p in before} == before
+
+
+class Killed(Exception):
+    """Stands for the process dying inside a stage."""
+
+
+def _kill_at(point: str, **match):
+    def hook(where, info):
+        if where == point and all(info.get(k) == v for k, v in match.items()):
+            raise Killed(f"{where} {info}")
+
+    return hook
+
+
+def _outputs(root: Path) -> dict:
+    record = json.loads((root / "stages.json").read_text())["stages"]
+    bundle = json.loads((root / "bundle" / "task1" / "manifest.json").read_text())
+    return {
+        "selected": json.loads((root / "select" / "task1.json").read_text()),
+        "cot_table": (root / "evaluate" / "task1_comparison.csv").read_text(),
+        "evaluate": json.loads((root / "evaluate" / "task1.json").read_text()),
+        "bundle_files": bundle["files"],
+        "digests": {s: record[s]["digest"] for s in ("select", "evaluate", "export", "bundle")},
+    }
+
+
+def test_a_killed_study_resumes_to_the_same_outputs(smoke_study, tmp_path):
+    """Two rounds of selection; killed after the first round, then inside the export stage."""
+    spec_file = tmp_path / "resume.toml"
+    spec_file.write_text(
+        "[study]\nname = \"resume\"\npreset = \"smoke\"\n"
+        f"policy = \"{smoke_study['dir'] / 'policy'}\"\n"
+        "seed = 0\ntasks = [\"task1\"]\ntrials = 8\nbatch = 4\nstartup_trials = 4\nepisode_steps = 50\n")
+    spec = load_study(spec_file)
+    whole = run_study(spec, tmp_path / "whole", say=lambda _: None)
+    assert [o.status for o in whole.outcomes] == ["ran"] * 6
+
+    killed = tmp_path / "killed"
+    lines: list[str] = []
+    with pytest.raises(Killed):
+        run_study(spec, killed, say=lines.append, hook=_kill_at("select", n_complete=4))
+    record = json.loads((killed / "stages.json").read_text())
+    assert list(record["stages"]) == ["policy"] and not (killed / "select").exists()
+    assert (killed / ".partial" / "select" / "task1.db").is_file()  # the finished round is kept
+
+    lines.clear()
+    with pytest.raises(Killed):
+        resume_study(killed, say=lines.append, hook=_kill_at("export", written="print"))
+    assert any("select task1: 4/8 trials" in line for line in lines)  # continued, not restarted
+    assert not any("select task1: 0/8" in line for line in lines)
+    record = json.loads((killed / "stages.json").read_text())
+    assert list(record["stages"]) == ["policy", "select", "evaluate"] and not (killed / "export").exists()
+
+    r = runner.invoke(app, ["study", "resume", str(killed)])
+    assert r.exit_code == 0, r.output
+    for stage in ("policy", "select", "evaluate"):
+        assert f"{stage}: skipped" in r.output
+    for stage in ("export", "bundle", "report"):
+        assert f"{stage}: done" in r.output
+    assert not any((killed / ".partial").iterdir())
+    a, b = _outputs(tmp_path / "whole"), _outputs(killed)
+    assert a["selected"] == b["selected"] and a["selected"]["n_complete"] == 8
+    assert a["cot_table"] == b["cot_table"] and a["evaluate"] == b["evaluate"]
+    assert a["bundle_files"] == b["bundle_files"]
+    assert a["digests"] == b["digests"]
+
+
+def _chromium() -> str | None:
+    for name in ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable"):
+        if shutil.which(name):
+            return shutil.which(name)
+    return None
+
+
+def test_the_report_loads_in_headless_chromium(smoke_study, tmp_path):
+    exe = _chromium()
+    if exe is None:
+        pytest.skip("chromium is not installed (Debian: apt-get install -y chromium); the report's PNGs "
+                    "are still checked by test_smoke_study_runs_every_stage_and_writes_every_output")
+    index = smoke_study["dir"] / "report" / "index.html"
+    imgs = images_of(index)
+    for src in imgs:
+        assert_png(index.parent / src)
+    base = [exe, "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+            "--disable-component-update", "--disable-sync", "--no-first-run", "--enable-logging=stderr",
+            "--virtual-time-budget=10000"]
+    with tempfile.TemporaryDirectory() as profile:
+        dom = subprocess.run(base + [f"--user-data-dir={profile}", "--dump-dom", index.as_uri()],
+                             capture_output=True, text=True, timeout=180)
+    assert dom.returncode == 0, dom.stderr[-2000:]
+    assert f'data-images="{len(imgs)}/{len(imgs)}"' in dom.stdout, dom.stdout[:500]
+    assert 'class="broken"' not in dom.stdout
+    for bad in ("Uncaught", "ERR_FILE_NOT_FOUND", "Failed to load resource"):
+        assert bad not in dom.stderr, dom.stderr[-2000:]
+    shot = tmp_path / "report.png"
+    with tempfile.TemporaryDirectory() as profile:
+        r = subprocess.run(base + [f"--user-data-dir={profile}", "--window-size=1200,3000",
+                                   f"--screenshot={shot}", index.as_uri()], capture_output=True, text=True,
+                           timeout=180)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert_png(shot)
