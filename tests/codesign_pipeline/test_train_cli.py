@@ -11,6 +11,15 @@ from codesign.cli import app  # noqa: E402
 runner = CliRunner()
 
 
+def short_task(folder, steps: int = 100, seconds: float = 2.0):
+    """A task file: `seconds` of 0.5 m/s forward, `steps` control steps."""
+    path = folder / "short.toml"
+    path.write_text(f'name = "short"\ndescription = "forward"\nepisode_steps = {steps}\ncontrol_dt = 0.02\n'
+                    'payload_kg = 0.0\nfriction = 1.0\npenalty = 1000.0\n'
+                    f'[[commands.segments]]\nduration_s = {seconds}\nvx = 0.5\nvy = 0.0\nyaw = 0.0\n')
+    return path
+
+
 @pytest.mark.parametrize("args, message", [
     (["--preset", "huge"], "unknown preset 'huge'"),
     (["--preset", "smoke", "--steps", "-5"], "num_timesteps"),
@@ -56,10 +65,7 @@ def test_policy_eval_reports_every_design(trained):
 
 def test_select_with_the_mjx_evaluator(trained, tmp_path):
     storage = f"sqlite:///{tmp_path / 'study.db'}"
-    task = tmp_path / "short.toml"
-    task.write_text('name = "short"\ndescription = "2 s forward"\nepisode_steps = 100\ncontrol_dt = 0.02\n'
-                    'payload_kg = 0.0\nfriction = 1.0\npenalty = 1000.0\n'
-                    '[[commands.segments]]\nduration_s = 2.0\nvx = 0.5\nvy = 0.0\nyaw = 0.0\n')
+    task = short_task(tmp_path, 100, 2.0)
     r = runner.invoke(app, ["select", "--policy", str(trained), "--task", str(task), "--trials", "4",
                             "--batch", "4", "--storage", storage, "--startup-trials", "4", "-q"])
     assert r.exit_code == 0, r.output
@@ -82,10 +88,7 @@ def test_bundle_from_the_trained_run_runs_on_emulated_motors(trained, tmp_path):
 
 
 def test_evaluate_writes_the_tab_xiv_table_and_chart(trained, tmp_path):
-    task = tmp_path / "short.toml"
-    task.write_text('name = "short"\ndescription = "2 s forward"\nepisode_steps = 100\ncontrol_dt = 0.02\n'
-                    'payload_kg = 0.0\nfriction = 1.0\npenalty = 1000.0\n'
-                    '[[commands.segments]]\nduration_s = 2.0\nvx = 0.5\nvy = 0.0\nyaw = 0.0\n')
+    task = short_task(tmp_path, 100, 2.0)
     out = tmp_path / "cmp"
     r = runner.invoke(app, ["evaluate", "--policy", str(trained), "--task", str(task),
                             "--designs", "d2n,d1star", "--out", str(out)])
@@ -98,10 +101,7 @@ def test_evaluate_writes_the_tab_xiv_table_and_chart(trained, tmp_path):
 
 
 def test_consistency_over_two_seeds(trained, tmp_path):
-    task = tmp_path / "short.toml"
-    task.write_text('name = "short"\ndescription = "1 s forward"\nepisode_steps = 50\ncontrol_dt = 0.02\n'
-                    'payload_kg = 0.0\nfriction = 1.0\npenalty = 1000.0\n'
-                    '[[commands.segments]]\nduration_s = 1.0\nvx = 0.5\nvy = 0.0\nyaw = 0.0\n')
+    task = short_task(tmp_path, 50, 1.0)
     out = tmp_path / "cons"
     r = runner.invoke(app, ["consistency", "--policy", str(trained), "--task", str(task), "--seeds", "2",
                             "--trials", "4", "--batch", "4", "--startup-trials", "4", "--out", str(out)])
