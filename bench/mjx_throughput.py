@@ -5,14 +5,22 @@ median of 5 rollouts, standing controls + N(0, 0.05) noise held constant), so th
 command on one GPU and be divided. Two variants: `dogger_universal` vmaps over per-env design fields
 (what training does), `dogger_nominal` shares one model (the anchor's set-up).
 
-Run: python bench/mjx_throughput.py        (env BATCHES="8192")
+Run: python bench/mjx_throughput.py [--anchor ../shared/bench/mjx_throughput.py]   (env BATCHES="8192")
+With --anchor, the anchor script runs afterwards in subprocesses of the same command (MODELS=dogger_connect,
+same BATCHES) twice: with its own solver settings (1 Newton iteration, 5 line-search: ~1.5 % of its envs
+go NaN, FINDINGS.md) and with ours (2 / 4, which keep every loop closed); the ratios ours / anchor
+`connect` are printed per batch size. SOLVER="it,ls" overrides our model's settings too.
 """
 
 from __future__ import annotations
 
 import contextlib
 import io
+import argparse
 import os
+import re
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -49,8 +57,14 @@ def _rollout_fn(step_model, in_axes):
     return rollout
 
 
+def solver_of(m: mujoco.MjModel) -> str:
+    return f"{m.opt.iterations},{m.opt.ls_iterations}"
+
+
 def bench(name: str, batch: int, universal: bool) -> tuple[float, float, int]:
     m = nominal_model()
+    if os.environ.get("SOLVER"):
+        m.opt.iterations, m.opt.ls_iterations = (int(x) for x in os.environ["SOLVER"].split(","))
     mx = mjx.put_model(m)
     rng = np.random.default_rng(0)
     designs = np.array([Design.from_box(rng.uniform(BOX_LOW, BOX_HIGH)).as_vector() for _ in range(batch)])
@@ -84,11 +98,36 @@ def bench(name: str, batch: int, universal: bool) -> tuple[float, float, int]:
     return sps, compile_s, nan
 
 
+def run_anchor(path: str, solver: str | None) -> dict[int, float]:
+    """The anchor's `dogger_connect` env steps/s per batch, from its own output (same GPU, same command)."""
+    env = dict(os.environ, MODELS="dogger_connect", BATCHES=",".join(map(str, BATCHES)), PYTHONUNBUFFERED="1")
+    env.pop("SOLVER", None)
+    if solver:
+        env["SOLVER"] = solver
+    proc = subprocess.run([sys.executable, path], env=env, capture_output=True, text=True, check=False)
+    print(proc.stdout, proc.stderr[-2000:] if proc.returncode else "", flush=True)
+    found = re.findall(r"^dogger_connect\s+B=\s*(\d+) env_steps/s=\s*([\d.]+)", proc.stdout, flags=re.M)
+    return {int(b): float(v) for b, v in found}
+
+
 def main() -> None:
-    print("jax", jax.__version__, "devices", jax.devices(), "mujoco", mujoco.__version__, flush=True)
-    for b in BATCHES:
-        bench("dogger_universal", b, True)
-        bench("dogger_nominal", b, False)
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--anchor", help="path of ../shared/bench/mjx_throughput.py to run after ours")
+    args = parser.parse_args()
+    m = nominal_model()
+    ours_solver = os.environ.get("SOLVER") or solver_of(m)
+    print("jax", jax.__version__, "devices", jax.devices(), "mujoco", mujoco.__version__,
+          "solver (iterations,ls_iterations)", ours_solver, flush=True)
+    ours = {b: (bench("dogger_universal", b, True)[0], bench("dogger_nominal", b, False)[0]) for b in BATCHES}
+    if not args.anchor:
+        return
+    anchors = {"anchor's own 1,5": run_anchor(args.anchor, None), f"ours {ours_solver}": run_anchor(args.anchor, ours_solver)}
+    print("\nanchor solver      batch  universal  nominal  anchor_connect  universal/anchor  nominal/anchor")
+    for label, anchor in anchors.items():
+        for b, (uni, nom) in ours.items():
+            a = anchor.get(b)
+            tail = "anchor failed" if a is None else f"{a:14.0f}  {uni / a:16.2f}  {nom / a:14.2f}"
+            print(f"{label:17s}  {b:6d}  {uni:9.0f}  {nom:7.0f}  {tail}")
 
 
 if __name__ == "__main__":

@@ -56,7 +56,7 @@ def write_config(out: Path, raw: dict) -> None:
 
 
 def run(preset: str, out: Path, *, config_file: Path | None = None, resume: bool = False,
-        overrides: dict[str, Any] | None = None, progress_fn=None):
+        overrides: dict[str, Any] | None = None, progress_fn=None, stop_after_s: float | None = None):
     from codesign.env.quadruped import QuadrupedEnv
     from codesign.ppo.checkpoint import list_checkpoints
     from codesign.ppo.trainer import train
@@ -72,4 +72,4 @@ def run(preset: str, out: Path, *, config_file: Path | None = None, resume: bool
         raise ConfigError(f"{out} already holds a run; pass --resume to continue it or choose another --out")
     write_config(out, raw)
     env = QuadrupedEnv(env_cfg, seed=ppo.seed)
-    return train(env, ppo, out_dir=out, resume=resume, progress_fn=progress_fn)
+    return train(env, ppo, out_dir=out, resume=resume, progress_fn=progress_fn, stop_after_s=stop_after_s)

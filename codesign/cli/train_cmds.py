@@ -13,22 +13,41 @@ from codesign.cli._common import console, quiet_mjx_import, refusals
 policy_app = typer.Typer(help="Evaluate trained policies.", no_args_is_help=True)
 
 
+def _log_to_console() -> None:
+    """The trainer's progress lines (about 100 per run), above the progress bar on a terminal."""
+    import logging
+
+    from rich.logging import RichHandler
+
+    handler = RichHandler(console=console, show_path=False, show_level=False)
+    logging.basicConfig(level=logging.WARNING, format="%(message)s", handlers=[handler])
+    logging.getLogger("codesign.ppo").setLevel(logging.INFO)
+
+
 def train(
     preset: str = typer.Option("smoke", "--preset", help="smoke (CI), quick (CPU minutes) or paper (Tab. VI, GPU)."),
     config: Optional[Path] = typer.Option(None, "--config", help="TOML with [ppo]/[env] tables overriding the preset."),
     out: Path = typer.Option(..., "--out", "-o", help="Run folder: config.toml, checkpoints, TensorBoard logs."),
     resume: bool = typer.Option(False, "--resume", help="Continue the run in --out from its last checkpoint."),
     steps: Optional[int] = typer.Option(None, "--steps", help="Override the preset's total env steps."),
+    time_limit: Optional[float] = typer.Option(
+        None, "--time-limit", help="Seconds of wall time (compilation included); then checkpoint and stop."),
 ) -> None:
     """Train the universal design-aware policy (PPO on the MJX quadruped)."""
     with refusals():
         from codesign import training
 
+        if time_limit is not None and not time_limit > 0:
+            raise ValueError(f"--time-limit = {time_limit} is out of range; allowed: > 0 seconds")
         overrides = {"num_timesteps": steps} if steps is not None else None
         training.resolve(preset, config, overrides)  # refuse bad input before any import of JAX/MJX
+        _log_to_console()
         quiet_mjx_import()
-        result = training.run(preset, out, config_file=config, resume=resume, overrides=overrides)
+        result = training.run(preset, out, config_file=config, resume=resume, overrides=overrides,
+                              stop_after_s=time_limit)
     console.print(f"trained {result.env_steps:,} env steps in {result.iterations} iterations → {result.checkpoint}")
+    if not result.complete:
+        console.print(f"stopped at the time limit; continue with: dogger train --out {out} --resume")
 
 
 def evaluate(

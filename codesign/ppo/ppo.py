@@ -161,7 +161,8 @@ def _unroll(core: Core, ts: TrainState) -> tuple[TrainState, Transition, Metrics
         carry = (nxt, keys[:, 0], ep_return * (1.0 - done), jnp.where(done > 0, 0, ep_length))
         return carry, (transition, stats)
 
-    carry = (ts.env_state, ts.act_keys, ts.episode_return, ts.episode_length)
+    env_state = jax.vmap(core.env.refresh)(ts.env_state)  # next episode starts, once per unroll
+    carry = (env_state, ts.act_keys, ts.episode_return, ts.episode_length)
     steps = cfg.unrolls_per_iteration * cfg.unroll_length
     carry, (data, stats) = lax.scan(one_step, carry, None, length=steps)
     ts = ts.replace(env_state=carry[0], act_keys=carry[1], episode_return=carry[2], episode_length=carry[3])

@@ -55,6 +55,7 @@ class TrainResult:
         checkpoint: the final checkpoint file (None without ``out_dir``).
         config: the run's config.
         networks: the networks' functions.
+        complete: all ``num_iterations`` are done (False after a ``stop_after_s`` stop).
     """
 
     params: PPOParams
@@ -66,6 +67,7 @@ class TrainResult:
     checkpoint: Path | None
     config: PPOConfig
     networks: PPONetworks
+    complete: bool = True
 
     def policy(self) -> Callable[[jax.Array], jax.Array]:
         """Deterministic, jit-able ``obs -> tanh(loc)``."""
@@ -187,9 +189,12 @@ def _due(iteration: int, every: int, last: int) -> bool:
 
 
 def _loop(run: _Run, state: TrainState, history: list[dict[str, float]], logger: RunLogger,
-          progress_fn: ProgressFn | None) -> tuple[TrainState, dict[str, float], Path | None]:
-    """Iterate to ``num_iterations``; returns final state, last metrics and last checkpoint path."""
+          progress_fn: ProgressFn | None, stop_after_s: float | None = None,
+          ) -> tuple[TrainState, dict[str, float], Path | None]:
+    """Iterate to ``num_iterations`` (or until ``stop_after_s`` of wall time has passed, then
+    checkpoint); returns final state, last metrics and last checkpoint path."""
     cfg = run.config
+    t0 = time.perf_counter()
     start, last = int(jax.device_get(state.iteration)), cfg.num_iterations
     metrics: dict[str, float] = dict(history[-1]) if history else {}
     saved: Path | None = None
@@ -205,7 +210,8 @@ def _loop(run: _Run, state: TrainState, history: list[dict[str, float]], logger:
         state, raw = step(state)
         metrics = _iteration_metrics(raw, it)
         elapsed = time.perf_counter() - tic
-        metrics.update({"perf/steps_per_s": cfg.steps_per_iteration / elapsed, "perf/iteration_s": elapsed})
+        metrics.update({"perf/steps_per_s": cfg.steps_per_iteration / elapsed, "perf/iteration_s": elapsed,
+                        "perf/wall_s": time.perf_counter() - t0})
         if run.evaluate is not None and _due(it, cfg.eval_every, last):
             metrics.update({k: float(v) for k, v in run.evaluate(state.params, state.normalizer, eval_key).items()})
         env_steps = it * cfg.steps_per_iteration
@@ -214,11 +220,16 @@ def _loop(run: _Run, state: TrainState, history: list[dict[str, float]], logger:
             logger.write(env_steps, metrics)
             if progress_fn is not None:
                 progress_fn(env_steps, metrics)
-            log.info("iteration %d/%d, %d steps, return %s, %.0f steps/s", it, last, env_steps,
+        if it == last or it % max(1, last // 100) == 0:  # about 100 log lines per run
+            log.info("iteration %d/%d, %d steps, return %s, %.0f steps/s, %.0f s", it, last, env_steps,
                      f"{metrics['episode/return']:.4g}" if "episode/return" in metrics else "-",
-                     metrics["perf/steps_per_s"])
-        if run.ckpt_dir is not None and _due(it, cfg.checkpoint_every, last):
+                     metrics["perf/steps_per_s"], metrics["perf/wall_s"])
+        out_of_time = stop_after_s is not None and time.perf_counter() - t0 >= stop_after_s and it < last
+        if run.ckpt_dir is not None and (_due(it, cfg.checkpoint_every, last) or out_of_time):
             saved = _save(run, state, it, history)
+        if out_of_time:
+            log.warning("time limit of %.0f s reached at iteration %d/%d; resume to continue", stop_after_s, it, last)
+            break
     return state, metrics, saved
 
 
@@ -231,6 +242,7 @@ def train(
     progress_fn: ProgressFn | None = None,
     network_factory: NetworkFactory | None = None,
     eval_env: Env | None = None,
+    stop_after_s: float | None = None,
 ) -> TrainResult:
     """Train a PPO policy on ``env``.
 
@@ -243,6 +255,9 @@ def train(
         network_factory: ``(obs_size, action_size, network_config) -> PPONetworks``; default MLPs.
         eval_env: env for deterministic evaluation every ``config.eval_every`` iterations
             (defaults to ``env``).
+        stop_after_s: wall-time budget from the start of compilation; when an iteration ends past
+            it, the run checkpoints and returns early (``TrainResult.complete`` is False), so a job
+            with a time limit ends cleanly and ``resume=True`` continues it.
 
     Returns:
         Final parameters, normaliser, metrics and history.
@@ -260,7 +275,7 @@ def train(
     logger = RunLogger(out_path, total_steps=config.num_iterations * config.steps_per_iteration,
                        start_steps=start_steps, tensorboard=config.tensorboard, progress_bar=config.progress_bar)
     try:
-        state, metrics, saved = _loop(run, state, history, logger, progress_fn)
+        state, metrics, saved = _loop(run, state, history, logger, progress_fn, stop_after_s)
     finally:
         logger.close()
     iterations = int(jax.device_get(state.iteration))
@@ -271,5 +286,6 @@ def train(
         params=jax.device_get(state.params), normalizer=jax.device_get(state.normalizer), metrics=metrics,
         history=tuple(history), env_steps=iterations * config.steps_per_iteration, iterations=iterations,
         checkpoint=saved, config=config, networks=run.core.networks,
+        complete=iterations >= config.num_iterations,
     )
 

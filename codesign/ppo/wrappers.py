@@ -31,12 +31,25 @@ class EpisodeInfo:
         final_obs: the observation the transition produced, before any auto-reset; equal to
             ``obs`` unless the env was just reset. The trainer bootstraps the value from it.
         reset_key: per-env PRNG key from which the next reset draws; ``AutoReset`` consumes it.
+        pending: the episode start ``AutoReset`` swaps in when this env is done (a ``Pending``,
+            computed from ``reset_key`` by ``AutoReset.refresh``); None below ``AutoReset``.
     """
 
     env: Any
     steps: jax.Array
     truncation: jax.Array
     final_obs: jax.Array
+    reset_key: jax.Array
+    pending: Any = None
+
+
+@struct.dataclass
+class Pending:
+    """A precomputed episode start: what ``reset(reset_key)`` returned."""
+
+    obs: jax.Array
+    pipeline_state: Any
+    env: Any
     reset_key: jax.Array
 
 
@@ -103,13 +116,19 @@ def _select(done: jax.Array, on_done: Any, otherwise: Any) -> Any:
 
 
 class AutoReset:
-    """Re-runs ``reset`` for an env the step it is done, with that env's carried key.
+    """Starts a new episode for an env the step it is done, from a precomputed reset.
+
+    ``reset`` under ``vmap`` would run for every env on every step (the result is only selected
+    where done), which costs about a quarter of an MJX step here. So each env carries its next
+    episode start in ``info.pending``, computed by ``refresh`` from its ``reset_key``; the trainer
+    calls ``refresh`` once per unroll, not per step. The draws are those of calling ``reset`` at
+    the step itself (same key, same result), except that an env done twice within one unroll
+    starts both episodes alike.
 
     The returned state keeps the finished transition's ``reward``, ``done``, ``metrics`` and
     ``info.truncation`` and ``info.final_obs``; its ``obs``, ``pipeline_state``, ``info.env``,
     ``info.steps`` and ``info.reset_key`` are the fresh episode's. Not-done envs pass through
-    unchanged. Note that, under ``vmap``, ``reset`` is evaluated for every env on every step (the
-    result is selected), so a cheap ``reset`` keeps training fast.
+    unchanged.
 
     Args:
         env: an ``EpisodeWrapper`` (or any env whose ``info`` is an ``EpisodeInfo``).
@@ -129,7 +148,7 @@ class AutoReset:
         return self.env.action_size
 
     def reset(self, rng: jax.Array) -> State:
-        """Reset the inner env.
+        """Reset the inner env and precompute the next episode start.
 
         Raises:
             TypeError: the inner env does not produce an ``EpisodeInfo``.
@@ -137,19 +156,25 @@ class AutoReset:
         state = self.env.reset(rng)
         if not isinstance(state.info, EpisodeInfo):
             raise TypeError("AutoReset must wrap an EpisodeWrapper (its state.info must be an EpisodeInfo)")
-        return state
+        return self.refresh(state)
+
+    def refresh(self, state: State) -> State:
+        """Recompute ``info.pending`` from ``info.reset_key`` (the next episode start)."""
+        fresh = self.env.reset(state.info.reset_key)
+        pending = Pending(obs=fresh.obs, pipeline_state=fresh.pipeline_state, env=fresh.info.env,
+                          reset_key=fresh.info.reset_key)
+        return state.replace(info=state.info.replace(pending=pending))
 
     def step(self, state: State, action: jax.Array) -> State:
-        """Step; where done, replace the episode by a freshly reset one."""
+        """Step; where done, replace the episode by the pending start."""
         stepped = self.env.step(state, action)
-        fresh = self.env.reset(stepped.info.reset_key)
+        fresh: Pending = stepped.info.pending
         done = stepped.done > 0
-        info = EpisodeInfo(
-            env=_select(done, fresh.info.env, stepped.info.env),
-            steps=jnp.where(done, fresh.info.steps, stepped.info.steps),
-            truncation=stepped.info.truncation,
+        info = stepped.info.replace(
+            env=_select(done, fresh.env, stepped.info.env),
+            steps=jnp.where(done, jnp.zeros_like(stepped.info.steps), stepped.info.steps),
             final_obs=stepped.obs,
-            reset_key=_select(done, fresh.info.reset_key, stepped.info.reset_key),
+            reset_key=_select(done, fresh.reset_key, stepped.info.reset_key),
         )
         return stepped.replace(
             obs=_select(done, fresh.obs, stepped.obs),

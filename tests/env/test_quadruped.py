@@ -53,7 +53,7 @@ def test_each_env_carries_its_bank_design(env, rollout):
 
 def test_reset_redraws_the_design_of_that_env_only(rollout):
     wrapped, step, states = rollout
-    s = states[-1]
+    s = jax.jit(jax.vmap(wrapped.refresh))(states[-1])  # the trainer refreshes the pending starts per unroll
     forced = s.replace(done=s.done.at[1].set(1.0))
     # Make env 1 terminate on the next step by putting its torso below the termination height.
     data = forced.pipeline_state

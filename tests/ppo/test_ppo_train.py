@@ -93,3 +93,15 @@ def test_run_logger_progress_bar_and_events(tmp_path):
     logger.close()
     tags, steps = _tensorboard_tags(tmp_path / "tb")
     assert tags == {"perf/steps_per_s", "episode/return"} and steps == {100, 200}
+
+
+def test_time_limit_checkpoints_and_resume_finishes(tmp_path):
+    # stop_after_s=0: the first iteration ends past the budget, so the run checkpoints and returns
+    cfg = tiny_config(checkpoint_every=100)
+    first = train(Fast(), cfg, out_dir=tmp_path, stop_after_s=0.0)
+    assert not first.complete and first.iterations == 1
+    assert first.checkpoint is not None and first.checkpoint.name == "checkpoint_00000001.ckpt"
+    second = train(Fast(), cfg, out_dir=tmp_path, resume=True)
+    assert second.complete and second.iterations == cfg.num_iterations == 6
+    assert [h["iteration"] for h in second.history] == [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]
+    assert second.history[0]["perf/wall_s"] > 0

@@ -13,12 +13,15 @@ from ppo_toy_envs import Fast, PointMass
 NUM_ENVS = 8
 
 
-def _run(env, steps, action=0.0):
+def _run(env, steps, action=0.0, refresh=True):
+    """Step NUM_ENVS envs; an AutoReset's pending starts are refreshed after every step (an unroll of 1)."""
     state = jax.vmap(env.reset)(jax.random.split(jax.random.key(7), NUM_ENVS))
     step = jax.jit(jax.vmap(env.step))
     actions = jnp.full((NUM_ENVS, env.action_size), action)
     states = [state]
     for _ in range(steps):
+        if refresh and isinstance(env, AutoReset):
+            state = jax.vmap(env.refresh)(state)
         state = step(state, actions)
         states.append(state)
     return states
@@ -62,13 +65,37 @@ def test_auto_reset_redraws_only_the_done_envs():
     assert 0 < truncs.sum() < dones.sum()  # some ends are truncations, some terminations
 
 
+def test_pending_start_is_what_reset_draws_at_that_step():
+    env = wrap_for_training(Fast(), episode_length=6)
+    inner = env.env
+    states = _run(env, 12)
+    checked = 0
+    for before, after in zip(states, states[1:]):
+        for i in np.flatnonzero(np.asarray(after.done) > 0):
+            key = jax.tree.map(lambda x: x[i], before.info.reset_key)
+            direct = inner.reset(key)
+            np.testing.assert_array_equal(np.asarray(after.obs[i]), np.asarray(direct.obs))
+            assert float(after.info.env["target"][i]) == float(direct.info.env["target"])
+            checked += 1
+    assert checked >= 8
+
+
+def test_without_refresh_a_second_end_repeats_the_start():
+    # the documented cost of refreshing once per unroll: two ends in one unroll start alike
+    env = wrap_for_training(Fast(), episode_length=2)
+    states = _run(env, 4, refresh=False)
+    targets = [np.asarray(s.info.env["target"]) for s in states]
+    np.testing.assert_array_equal(targets[2], targets[4])
+    assert np.all(targets[2] != targets[0])
+
+
 def test_successive_resets_of_one_env_draw_new_designs():
     env = wrap_for_training(PointMass(), episode_length=2)
     state = env.reset(jax.random.key(0))
     step = jax.jit(env.step)
     masses = [float(state.info.env["mass"])]
     for _ in range(10):
-        state = step(state, jnp.zeros(2))
+        state = step(env.refresh(state), jnp.zeros(2))
         if float(state.done):
             masses.append(float(state.info.env["mass"]))
     assert len(masses) == 6 and len(set(masses)) == 6  # every reset a new design
