@@ -12,6 +12,7 @@ import mujoco
 
 from mjcf_builder import names
 
+SKY = {"rgb1": (0.62, 0.76, 0.9), "rgb2": (0.97, 0.98, 1.0), "width": 256, "height": 1536}
 CHECKER = {"rgb1": (0.82, 0.84, 0.86), "rgb2": (0.7, 0.72, 0.75), "size": 512, "repeat": (8, 8)}
 FLOOR_FRICTION = (1.0, 0.02, 0.01)
 SUN = {"pos": (0.0, 0.0, 3.0), "dir": (0.0, 0.0, -1.0)}
@@ -40,10 +41,13 @@ def _fmt(values) -> str:
 
 
 def scene_xml(robot_file: str, model_name: str = "dogger scene") -> str:
-    """A scene file that includes `robot_file` and adds the same floor, light and camera."""
+    """A scene file that includes `robot_file` and adds the same floor, light and camera, and a sky
+    (a gradient skybox: for the viewer and renders only, so the training scene carries no texture)."""
     root = ET.Element("mujoco", model=model_name)
     ET.SubElement(root, "include", file=robot_file)
     asset = ET.SubElement(root, "asset")
+    ET.SubElement(asset, "texture", name="sky", type="skybox", builtin="gradient", rgb1=_fmt(SKY["rgb1"]),
+                  rgb2=_fmt(SKY["rgb2"]), width=str(SKY["width"]), height=str(SKY["height"]))
     ET.SubElement(asset, "texture", name="grid", type="2d", builtin="checker", width=str(CHECKER["size"]),
                   height=str(CHECKER["size"]), rgb1=_fmt(CHECKER["rgb1"]), rgb2=_fmt(CHECKER["rgb2"]))
     ET.SubElement(asset, "material", name="grid", texture="grid", texrepeat=_fmt(CHECKER["repeat"]),
