@@ -14,10 +14,10 @@ $(STAMP): pyproject.toml requirements.lock
 	$(PY) -m pip install -q --disable-pip-version-check -c requirements.lock -e '.[all,dev]'
 	touch $(STAMP)
 
-# The main job: a co-design study on the CPU (smoke scale: train, select, evaluate, print files,
-# bundle, report). A policy trained for minutes on a CPU does not walk; see README.
+# The main job: the quick co-design study on the CPU with the packaged GPU-trained universal policy
+# (select a design per task, evaluate, print files, MJCF, bundle, report).
 demo: install
-	$(VENV)/bin/dogger study run codesign/studies/smoke.toml --out runs/demo
+	$(VENV)/bin/dogger study run codesign/studies/quick.toml --out runs/demo
 
 test: install
 	$(PY) -m pytest -q

@@ -27,12 +27,17 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def _readme(ckpt, ckpt_path: Path, walk: dict | None) -> str:
+def _readme(ckpt, ckpt_path: Path, walk: dict | None, note: str | None) -> str:
     hist = ckpt.history
     walls = [h["perf/wall_s"] for h in hist if "perf/wall_s" in h]
     sessions = sum(1 for a, b in zip(walls, walls[1:]) if b < a) + 1  # a resumed session restarts the clock
     wall = sum(a for a, b in zip(walls, walls[1:]) if b < a) + (walls[-1] if walls else 0.0)
     steady = sorted(h["perf/steps_per_s"] for h in hist[len(hist) // 2:] if "perf/steps_per_s" in h)
+    planned = int(ckpt.ppo_config.get("num_timesteps", 0))
+    done = int(ckpt.meta["env_steps"])
+    # a run stopped early (--time-limit) is reproduced by asking for exactly its steps: the learning
+    # rate is constant, so the first k iterations do not depend on the planned total
+    steps_flag = f" --steps {done}" if done < planned else ""
     lines = [
         "# Universal policy π_u (packaged)",
         "",
@@ -41,15 +46,18 @@ def _readme(ckpt, ckpt_path: Path, walk: dict | None) -> str:
         "merged config; to reproduce:",
         "",
         "```",
-        "dogger train --preset paper --config codesign/policies/universal/config.toml --out runs/paper",
+        f"dogger train --preset paper --config codesign/policies/universal/config.toml{steps_flag} --out runs/paper",
         "```",
         "",
         f"- checkpoint: `checkpoints/{ckpt_path.name}`, sha256 `{_sha256(ckpt_path)}`",
-        f"- env steps: {int(ckpt.meta['env_steps']):,} ({int(ckpt.meta['iteration'])} iterations)",
+        f"- env steps: {done:,} ({int(ckpt.meta['iteration'])} iterations)"
+        + (f" of the {planned:,} planned: the run was stopped by its time limit" if done < planned else ""),
         f"- training wall time: {wall:.0f} s in {sessions} session(s), compilation included; median steady rate "
         f"{steady[len(steady) // 2]:,.0f} env steps/s" if steady else "- no timing in the history",
         f"- last training return: {hist[-1].get('episode/return', float('nan')):.3g}" if hist else "",
     ]
+    if note:
+        lines += ["", note]
     if walk:
         lines += ["", f"Walk check (`bench/walk_check.py`, 0.5 m/s for 20 s, no DR): {walk['passed']}/{walk['total']} "
                   "designs track within 0.1 m/s without falling.", "",
@@ -59,7 +67,7 @@ def _readme(ckpt, ckpt_path: Path, walk: dict | None) -> str:
     return "\n".join(line for line in lines if line is not None) + "\n"
 
 
-def pack(run: Path, dest: Path = DEST, walk_json: Path | None = None) -> Path:
+def pack(run: Path, dest: Path = DEST, walk_json: Path | None = None, note: str | None = None) -> Path:
     """Copy `run`'s newest checkpoint and config into `dest` (replaced atomically)."""
     from codesign.ppo.checkpoint import load_checkpoint
 
@@ -81,7 +89,7 @@ def pack(run: Path, dest: Path = DEST, walk_json: Path | None = None) -> Path:
         shutil.copy2(config, tmp / "config.toml")
         if walk_json:
             shutil.copy2(walk_json, tmp / "walk.json")
-        (tmp / "README.md").write_text(_readme(ckpt, ckpt_path, walk))
+        (tmp / "README.md").write_text(_readme(ckpt, ckpt_path, walk, note))
         if dest.exists():
             shutil.rmtree(dest)
         tmp.rename(dest)
@@ -96,8 +104,9 @@ def main() -> None:
     parser.add_argument("run")
     parser.add_argument("--walk", type=Path)
     parser.add_argument("--dest", type=Path, default=DEST)
+    parser.add_argument("--note", help="a paragraph for the README (the machine, how it was run)")
     args = parser.parse_args()
-    print(pack(Path(args.run), args.dest, args.walk))
+    print(pack(Path(args.run), args.dest, args.walk, args.note))
 
 
 if __name__ == "__main__":

@@ -24,6 +24,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 from jax import lax
+from jax.sharding import NamedSharding
 
 from codesign.ppo import distribution, losses
 from codesign.ppo.config import PPOConfig
@@ -257,9 +258,17 @@ def local_training_step(core: Core, ts: TrainState) -> tuple[TrainState, Metrics
     return new_ts, metrics
 
 
-def make_training_step(core: Core, mesh: jax.sharding.Mesh, donate: bool) -> Callable[[TrainState], tuple]:
-    """The jitted, device-parallel iteration ``TrainState -> (TrainState, metrics)``."""
+def make_training_step(core: Core, mesh: jax.sharding.Mesh, donate: bool,
+                       shardings: Any = None) -> Callable[[TrainState], tuple]:
+    """The jitted, device-parallel iteration ``TrainState -> (TrainState, metrics)``.
+
+    ``shardings`` (the state's ``NamedSharding`` tree) pins the output state to the input's layout:
+    without it, zero-size leaves (an MJX data field of a model without mocap bodies, say) come back
+    replicated, and the compiled step then refuses its own output on more than one device.
+    """
     specs = state_specs()
     mapped = shard_map(lambda ts: local_training_step(core, ts), mesh, in_specs=(specs,),
                        out_specs=(specs, REPLICATED))
-    return jax.jit(mapped, donate_argnums=(0,) if donate else ())
+    pinned = {} if shardings is None else {
+        "in_shardings": (shardings,), "out_shardings": (shardings, NamedSharding(mesh, REPLICATED))}
+    return jax.jit(mapped, donate_argnums=(0,) if donate else (), **pinned)

@@ -114,7 +114,7 @@ def _setup(env: Env, config: PPOConfig, network_factory: NetworkFactory | None, 
              config.num_envs, config.steps_per_iteration, config.num_iterations)
     return _Run(
         config=config, core=core,
-        step=make_training_step(core, mesh, donate=jax.default_backend() != "cpu"),
+        step=make_training_step(core, mesh, donate=jax.default_backend() != "cpu", shardings=shardings),
         init=jax.jit(lambda k: init_train_state(core, k), out_shardings=shardings),
         env_fields=jax.jit(lambda k: init_env_fields(core, k), out_shardings=env_shardings),
         abstract=abstract, shardings=shardings, evaluate=evaluate,
@@ -271,6 +271,7 @@ def train(
     out_path = None if out_dir is None else Path(out_dir)
     run = _setup(env, config, network_factory, eval_env, out_path)
     state, history = _start_state(run, resume)
+    state = jax.device_put(state, run.shardings)  # zero-size leaves may come back replicated; pin every leaf
     start_steps = int(jax.device_get(state.iteration)) * config.steps_per_iteration
     logger = RunLogger(out_path, total_steps=config.num_iterations * config.steps_per_iteration,
                        start_steps=start_steps, tensorboard=config.tensorboard, progress_bar=config.progress_bar)

@@ -80,7 +80,7 @@ def test_episode_steps_shortens_every_task():
     (study_text(designs_to_compare='["d9"]'), "study.designs_to_compare: 'd9'"),
     (study_text(designs_to_compare='["1,1,1,60,0"]'), "wheel_diameter_mm"),
     (study_text(designs_to_compare='["d1n", "1,1,1,0,0"]'), "listed twice"),
-    (study_text(policy='"packaged"', drop=("train_steps",)), "ships no trained universal policy yet"),
+    (study_text(policy='"packaged"', drop=("train_steps",), extra="[ppo]\neval_every = 0\n"), "[ppo]: only applies"),
     (study_text(policy='"no/such/run"', drop=("train_steps",)), "study.policy: "),
     (study_text(extra="[ppo]\nbogus = 1\n"), "unknown key(s) bogus in [ppo]"),
     (study_text(extra="[env]\ndesign_bank_size = 0\n"), "design_bank_size"),
@@ -111,6 +111,14 @@ def test_training_overrides_need_policy_train(tmp_path):
                     base=tmp_path)
     spec = parse_study(study_text(policy='"run"', drop=("train_steps",)), base=tmp_path)
     assert spec.policy == str(tmp_path / "run") and not spec.trains
+
+
+def test_packaged_policy_parses_to_the_shipped_folder(tmp_path):
+    from codesign.study.spec import packaged_policy_dir
+
+    spec = parse_study(study_text(policy='"packaged"', drop=("train_steps",)), base=tmp_path)
+    assert spec.policy == "packaged" and not spec.trains
+    assert (packaged_policy_dir() / "config.toml").is_file()
 
 
 def test_resume_refuses_a_folder_that_is_no_study(tmp_path):

@@ -1,0 +1,34 @@
+"""The universal policy shipped in the package: intact, small, and it walks (on the CPU here)."""
+
+from __future__ import annotations
+
+import hashlib
+import re
+
+import pytest
+
+from codesign.study.spec import packaged_policy_dir
+
+
+def test_packaged_policy_is_intact_and_small():
+    folder = packaged_policy_dir()
+    ckpts = list((folder / "checkpoints").glob("checkpoint_*.ckpt"))
+    assert len(ckpts) == 1 and (folder / "config.toml").is_file()
+    total = sum(p.stat().st_size for p in folder.rglob("*") if p.is_file())
+    assert total < 5 * 2**20
+    readme = (folder / "README.md").read_text()
+    assert re.search(r"sha256 `([0-9a-f]{64})`", readme).group(1) == hashlib.sha256(ckpts[0].read_bytes()).hexdigest()
+    assert "--steps" in readme or "150,000,000" in readme  # the command that reproduces it
+
+
+def test_packaged_policy_walks_the_nominal_and_a_thesis_design():
+    pytest.importorskip("jax")
+    from codesign.evaluation import evaluate_policy
+    from geometry import Design
+
+    rows = evaluate_policy(packaged_policy_dir(), [Design.named("d1n"), Design.named("d2star")], speed=0.5,
+                           seconds=10.0)
+    for r in rows:
+        assert not r["fell"], r["label"]
+        assert r["tracking_error"] < 0.1 and abs(r["vx_mean"] - 0.5) < 0.05, r
+        assert 40.0 < r["cot"] < 150.0  # J/m at 6.5 kg and 0.5 m/s: 16.2 W of P_system alone is 32 J/m
