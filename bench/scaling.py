@@ -79,9 +79,10 @@ def select_run(n: int, policy: str, task: str, trials: int, batch: int, startup:
     study = optuna.load_study(study_name=name, storage=JournalStorage(JournalFileBackend(str(log))))
     complete = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
     numbers = [t.number for t in study.trials]
+    failed = [t for t in study.trials if t.state == optuna.trial.TrialState.FAIL]
+    dropped = sum(t.user_attrs.get("over_budget") == "true" for t in failed)  # asked past the budget, never run
     return {"wall_s": wall, "trials_per_s": len(complete) / wall, "complete": len(complete),
-            "duplicates": len(numbers) - len(set(numbers)), "failed": sum(t.state == optuna.trial.TrialState.FAIL
-                                                                         for t in study.trials)}
+            "duplicates": len(numbers) - len(set(numbers)), "dropped": dropped, "failed": len(failed) - dropped}
 
 
 def main() -> None:
@@ -112,7 +113,8 @@ def main() -> None:
             for n in counts:
                 select_rows[n] = r = select_run(n, args.policy, args.task, args.trials, args.batch, args.startup, Path(tmp))
                 print(f"select N={n}: {r['wall_s']:.1f} s, {r['complete']} complete, {r['duplicates']} duplicate "
-                      f"numbers, {r['failed']} failed", flush=True)
+                      f"numbers, {r['dropped']} asked past the budget and dropped unevaluated, {r['failed']} "
+                      "other failures", flush=True)
     print("\n  N | train env steps/s | efficiency | 150M wall s | select wall s | trials/s | speed-up | complete")
     for n in counts:
         t, s = train_rows.get(n), select_rows.get(n)
