@@ -47,7 +47,7 @@ def train(
                               stop_after_s=time_limit)
     console.print(f"trained {result.env_steps:,} env steps in {result.iterations} iterations → {result.checkpoint}")
     if not result.complete:
-        console.print(f"stopped at the time limit; continue with: dogger train --out {out} --resume")
+        console.print(f"stopped at the time limit; continue with: dogger train --preset {preset} --out {out} --resume")
 
 
 def evaluate(
