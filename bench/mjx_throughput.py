@@ -3,7 +3,10 @@
 Same method as ../shared/bench/mjx_throughput.py (one env step = 5 physics steps of 4 ms, unroll 20,
 median of 5 rollouts, standing controls + N(0, 0.05) noise held constant), so the two can run in one
 command on one GPU and be divided. Two variants: `dogger_universal` vmaps over per-env design fields
-(what training does), `dogger_nominal` shares one model (the anchor's set-up).
+(what training does), `dogger_nominal` shares one model (the anchor's set-up); both are the model as
+built. `dogger_env` is `dogger_universal` with the options the training env steps it with
+(`codesign.env.quadruped.stepping_model`: sensors off, joint ranges as terminations instead of limit
+rows), so the trainer's physics rate.
 
 Run: python bench/mjx_throughput.py [--anchor ../shared/bench/mjx_throughput.py]   (env BATCHES="8192")
 With --anchor, the anchor script runs afterwards in subprocesses of the same command (MODELS=dogger_connect,
@@ -32,6 +35,8 @@ with contextlib.redirect_stdout(io.StringIO()):
     from mujoco import mjx
 
 from geometry.design import BOX_HIGH, BOX_LOW, Design
+from codesign.env.config import EnvConfig
+from codesign.env.quadruped import stepping_model
 from mjcf_builder.fields import design_fields, mjx_batched, nominal_model
 
 BATCHES = [int(b) for b in os.environ.get("BATCHES", "8192").split(",")]
@@ -61,8 +66,10 @@ def solver_of(m: mujoco.MjModel) -> str:
     return f"{m.opt.iterations},{m.opt.ls_iterations}"
 
 
-def bench(name: str, batch: int, universal: bool) -> tuple[float, float, int]:
+def bench(name: str, batch: int, universal: bool, as_env: bool = False) -> tuple[float, float, int]:
     m = nominal_model()
+    if as_env:
+        m = stepping_model(m, EnvConfig())
     if os.environ.get("SOLVER"):
         m.opt.iterations, m.opt.ls_iterations = (int(x) for x in os.environ["SOLVER"].split(","))
     mx = mjx.put_model(m)
@@ -118,16 +125,17 @@ def main() -> None:
     ours_solver = os.environ.get("SOLVER") or solver_of(m)
     print("jax", jax.__version__, "devices", jax.devices(), "mujoco", mujoco.__version__,
           "solver (iterations,ls_iterations)", ours_solver, flush=True)
-    ours = {b: (bench("dogger_universal", b, True)[0], bench("dogger_nominal", b, False)[0]) for b in BATCHES}
+    variants = {"universal": (True, False), "nominal": (False, False), "env": (True, True)}
+    ours = {b: {k: bench(f"dogger_{k}", b, *v)[0] for k, v in variants.items()} for b in BATCHES}
     if not args.anchor:
         return
     anchors = {"anchor's own 1,5": run_anchor(args.anchor, None), f"ours {ours_solver}": run_anchor(args.anchor, ours_solver)}
-    print("\nanchor solver      batch  universal  nominal  anchor_connect  universal/anchor  nominal/anchor")
+    print("\nanchor solver      batch  anchor_connect  " + "  ".join(f"{k:>9s} {k + '/anchor':>16s}" for k in variants))
     for label, anchor in anchors.items():
-        for b, (uni, nom) in ours.items():
+        for b, row in ours.items():
             a = anchor.get(b)
-            tail = "anchor failed" if a is None else f"{a:14.0f}  {uni / a:16.2f}  {nom / a:14.2f}"
-            print(f"{label:17s}  {b:6d}  {uni:9.0f}  {nom:7.0f}  {tail}")
+            cells = "  ".join(f"{row[k]:9.0f} {'-' if a is None else f'{row[k] / a:.2f}':>16s}" for k in variants)
+            print(f"{label:17s}  {b:6d}  {'failed' if a is None else f'{a:.0f}':>14s}  {cells}")
 
 
 if __name__ == "__main__":

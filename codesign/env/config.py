@@ -50,6 +50,10 @@ class EnvConfig:
     step_height_ratio: float = 0.09 / 0.234  # Tab. VII's 0.09 m at the nominal height, scaled
     early_termination_steps: int = 500
     clip_reward_at_zero: bool = True  # as the quadruped env the thesis builds on
+    # Joint ranges as MuJoCo limit rows in the MJX step. Off (default): the episode ends when any joint
+    # leaves its range (the `termination` term), so a limit row could only push back a joint that has
+    # already crossed; dropping the 16 rows (of 56) speeds the step. On: the model exactly as built.
+    joint_limit_rows: bool = False
     # Spring offset noise, re-drawn every 100 steps (Sec. III-C2); the thesis gives no size.
     spring_offset_noise_mm: float = 1.0
     spring_noise_interval_steps: int = 100

@@ -9,6 +9,7 @@ bank (codesign/env/bank.py) plus fresh friction, PD gains and damping. The obser
 from __future__ import annotations
 
 import contextlib
+import copy
 import io
 
 import jax
@@ -52,6 +53,20 @@ class EnvInfo:
     rng: jax.Array
 
 
+def stepping_model(m: mujoco.MjModel, config: EnvConfig) -> mujoco.MjModel:
+    """A copy of `m` with what the env never reads switched off in the MJX step.
+
+    Sensors: the observation is built from qpos, qvel and xquat (as the robot builds it from its IMU
+    and encoders), so `sensordata` is never read; the accelerometer alone would cost a post-constraint
+    RNE pass every physics step. Joint limits: see `EnvConfig.joint_limit_rows`.
+    """
+    m = copy.copy(m)
+    m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
+    if not config.joint_limit_rows:
+        m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_LIMIT
+    return m
+
+
 class QuadrupedEnv:
     """`QuadrupedEnv(config, bank=None, seed=0)`; `bank` defaults to a fresh random design bank."""
 
@@ -60,7 +75,7 @@ class QuadrupedEnv:
         self.bank = bank or build_bank(self.config, seed=seed)
         self.model = nominal_model(self.config.payload_kg)
         m = self.model
-        self._mx = mjx.put_model(m)
+        self._mx = mjx.put_model(stepping_model(m, self.config))
         self.dt = SUBSTEPS * m.opt.timestep
         self._fields = {k: jnp.asarray(v, dtype=getattr(self._mx, k).dtype)
                         for k, v in self.bank.fields.items() if isinstance(getattr(self._mx, k, None), jax.Array)}

@@ -80,3 +80,34 @@ def test_push_and_spring_noise_schedules(env):
     assert all(np.array_equal(springs[0], x) for x in springs[1:100])
     if float(s.info.design[3]) > 0:
         assert not np.array_equal(springs[99], springs[100])
+
+
+def test_stepping_model_drops_rows_the_env_never_needs(env):
+    """Sensors off, joint ranges enforced by termination: 40 constraint rows instead of the built 56."""
+    import mujoco
+    from mujoco import mjx
+
+    from codesign.env.quadruped import stepping_model
+
+    flags = mujoco.mjtDisableBit
+    built = env.model
+    assert not built.opt.disableflags & flags.mjDSBL_LIMIT  # the env leaves the model as built untouched
+    rows = {}
+    for limit_rows in (False, True):
+        m = stepping_model(built, EnvConfig(joint_limit_rows=limit_rows))
+        assert m.opt.disableflags & flags.mjDSBL_SENSOR
+        rows[limit_rows] = mjx.make_data(mjx.put_model(m))._impl.efc_J.shape[0]
+    n_limited = int(built.jnt_limited.sum())
+    assert n_limited == 16 and rows[True] - rows[False] == n_limited and rows[False] == 40
+
+
+def test_a_joint_past_its_range_ends_the_episode(env):
+    s = jax.jit(env.reset)(jax.random.PRNGKey(2))
+    adr, dadr = env._qadr[0], env._dadr[0]  # FL hip abduction
+    hi = float(env._hi[0])
+    data = s.pipeline_state  # past the upper end and still moving outwards: no limit row stops it
+    past = s.replace(pipeline_state=data.replace(qpos=data.qpos.at[adr].set(hi + 0.3),
+                                                 qvel=data.qvel.at[dadr].set(20.0)))
+    nxt = jax.jit(env.step)(past, jnp.zeros(12))
+    assert float(nxt.done) == 1.0
+    assert float(jax.jit(env.step)(s, jnp.zeros(12)).done) == 0.0
