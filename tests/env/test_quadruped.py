@@ -19,6 +19,12 @@ def env():
 
 
 @pytest.fixture(scope="module")
+def single(env):
+    """One env's jitted reset and step (compiled once for the module)."""
+    return jax.jit(env.reset), jax.jit(env.step)
+
+
+@pytest.fixture(scope="module")
 def rollout(env):
     wrapped = AutoReset(EpisodeWrapper(env, 1000))
     reset, step = jax.jit(jax.vmap(wrapped.reset)), jax.jit(jax.vmap(wrapped.step))
@@ -65,10 +71,10 @@ def test_reset_redraws_the_design_of_that_env_only(rollout):
     assert int(nxt.info.steps[1]) == 0 and int(nxt.info.steps[0]) == int(s.info.steps[0]) + 1
 
 
-def test_push_and_spring_noise_schedules(env):
+def test_push_and_spring_noise_schedules(env, single):
     cfg = env.config
-    s = jax.jit(env.reset)(jax.random.PRNGKey(5))
-    step = jax.jit(env.step)
+    reset, step = single
+    s = reset(jax.random.PRNGKey(5))
     vel = []
     springs = [np.asarray(s.info.model["tendon_lengthspring"])]
     for i in range(1, 101):
@@ -101,13 +107,13 @@ def test_stepping_model_drops_rows_the_env_never_needs(env):
     assert n_limited == 16 and rows[True] - rows[False] == n_limited and rows[False] == 40
 
 
-def test_a_joint_past_its_range_ends_the_episode(env):
-    s = jax.jit(env.reset)(jax.random.PRNGKey(2))
+def test_a_joint_past_its_range_ends_the_episode(env, single):
+    reset, step = single
+    s = reset(jax.random.PRNGKey(2))
     adr, dadr = env._qadr[0], env._dadr[0]  # FL hip abduction
     hi = float(env._hi[0])
     data = s.pipeline_state  # past the upper end and still moving outwards: no limit row stops it
     past = s.replace(pipeline_state=data.replace(qpos=data.qpos.at[adr].set(hi + 0.3),
                                                  qvel=data.qvel.at[dadr].set(20.0)))
-    nxt = jax.jit(env.step)(past, jnp.zeros(12))
-    assert float(nxt.done) == 1.0
-    assert float(jax.jit(env.step)(s, jnp.zeros(12)).done) == 0.0
+    assert float(step(past, jnp.zeros(12)).done) == 1.0
+    assert float(step(s, jnp.zeros(12)).done) == 0.0

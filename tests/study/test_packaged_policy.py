@@ -18,7 +18,8 @@ def test_packaged_policy_is_intact_and_small():
     assert total < 5 * 2**20
     readme = (folder / "README.md").read_text()
     assert re.search(r"sha256 `([0-9a-f]{64})`", readme).group(1) == hashlib.sha256(ckpts[0].read_bytes()).hexdigest()
-    assert "--steps" in readme or "150,000,000" in readme  # the command that reproduces it
+    assert "dogger train --preset paper --config codesign/policies/universal/config.toml" in readme  # reproduces it
+    assert re.search(r"env steps: ([\d,]+)", readme).group(1) == "150,077,440"  # Tab. VI's 150M, whole iterations
 
 
 def test_packaged_policy_walks_the_nominal_and_a_thesis_design():
