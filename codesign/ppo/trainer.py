@@ -3,6 +3,7 @@ iteration is one call of the jitted ``ppo.make_training_step`` function."""
 
 from __future__ import annotations
 
+import concurrent.futures
 import logging
 import math
 import os
@@ -188,6 +189,29 @@ def _due(iteration: int, every: int, last: int) -> bool:
     return iteration == last or (every > 0 and iteration % every == 0)
 
 
+def _compile(run: _Run, state: TrainState, eval_key: jax.Array):
+    """The compiled training step and evaluation (None without one), compiled side by side.
+
+    Every run evaluates at least once (at its last iteration), and the evaluation's 1000-step scan
+    compiles for ~45 s on a GPU; XLA compiles without holding the GIL, so a second thread hides that
+    behind the training step's own compilation instead of stalling the first evaluation.
+    """
+    tic = time.perf_counter()
+    if run.evaluate is None:
+        step = run.step.lower(state).compile()
+        log.info("training step compiled in %.1f s", time.perf_counter() - tic)
+        return step, None
+    lowered_eval = run.evaluate.lower(state.params, state.normalizer, eval_key)
+    with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
+        pending = pool.submit(lowered_eval.compile)
+        step = run.step.lower(state).compile()
+        step_s = time.perf_counter() - tic
+        evaluate = pending.result()
+    log.info("training step compiled in %.1f s (the evaluation beside it: %.1f s for both)", step_s,
+             time.perf_counter() - tic)
+    return step, evaluate
+
+
 def _loop(run: _Run, state: TrainState, history: list[dict[str, float]], logger: RunLogger,
           progress_fn: ProgressFn | None, stop_after_s: float | None = None,
           ) -> tuple[TrainState, dict[str, float], Path | None]:
@@ -200,11 +224,10 @@ def _loop(run: _Run, state: TrainState, history: list[dict[str, float]], logger:
     saved: Path | None = None
     if start >= last:
         return state, metrics, saved
-    tic = time.perf_counter()
-    step = run.step.lower(state).compile()
-    logger.write(start * cfg.steps_per_iteration, {"perf/compile_s": time.perf_counter() - tic})
-    log.info("training step compiled in %.1f s", time.perf_counter() - tic)
     eval_key = jax.random.fold_in(jax.random.key(cfg.seed), 0x5EED)
+    tic = time.perf_counter()
+    step, evaluate = _compile(run, state, eval_key)
+    logger.write(start * cfg.steps_per_iteration, {"perf/compile_s": time.perf_counter() - tic})
     for it in range(start + 1, last + 1):
         tic = time.perf_counter()
         state, raw = step(state)
@@ -212,8 +235,8 @@ def _loop(run: _Run, state: TrainState, history: list[dict[str, float]], logger:
         elapsed = time.perf_counter() - tic
         metrics.update({"perf/steps_per_s": cfg.steps_per_iteration / elapsed, "perf/iteration_s": elapsed,
                         "perf/wall_s": time.perf_counter() - t0})
-        if run.evaluate is not None and _due(it, cfg.eval_every, last):
-            metrics.update({k: float(v) for k, v in run.evaluate(state.params, state.normalizer, eval_key).items()})
+        if evaluate is not None and _due(it, cfg.eval_every, last):
+            metrics.update({k: float(v) for k, v in evaluate(state.params, state.normalizer, eval_key).items()})
         env_steps = it * cfg.steps_per_iteration
         if _due(it, cfg.log_every, last):
             history.append({"iteration": float(it), "env_steps": float(env_steps), **metrics})

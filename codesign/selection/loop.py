@@ -15,6 +15,7 @@ import logging
 import math
 import re
 import time
+import zlib
 from collections.abc import Callable
 
 import numpy as np
@@ -166,6 +167,16 @@ def _open_study(
     return study
 
 
+def sampler_seed(seed: int, task_name: str) -> int:
+    """The seed of TPE's draws in a study of `task_name`: the study's seed mixed with the task's name.
+
+    With the bare seed, the studies of two tasks draw the same random numbers, and two tasks whose
+    costs rank designs alike propose, and select, the very same designs (seen in the quick study).
+    Designs are still evaluated under the study's own seed, as the comparisons are.
+    """
+    return int(np.random.SeedSequence([seed, zlib.crc32(task_name.encode())]).generate_state(1)[0] >> 1)
+
+
 def default_study_name(task: Task, policy: str, seed: int) -> str:
     """`dogger-<task>-<policy>-seed<seed>`, the policy's path separators made underscores."""
     return f"dogger-{task.name}-{re.sub(r'[^A-Za-z0-9_.:-]+', '_', policy).strip('_')}-seed{seed}"
@@ -275,7 +286,8 @@ def select(
       storage: a storage URL (see `storage.open_storage`), an opened `StorageHandle` or an Optuna
         storage object.
       study_name: defaults to `default_study_name(task, policy, seed)`.
-      seed: the study's seed: every design is evaluated under it, and TPE's draws derive from it.
+      seed: the study's seed: every design is evaluated under it, and TPE's draws derive from it and
+        the task's name (`sampler_seed`).
       plan: batch sizes; default `BatchPlan.thesis()`.
       sampler: TPE settings; default Tab. IX.
       policy: names the policy/evaluator, stored with the study and checked on resume.
@@ -310,7 +322,8 @@ def select(
         )
     )
     name = study_name or default_study_name(task, policy, seed)
-    study = _open_study(handle, name, seed, sampler, _study_attrs(task, seed, policy, sampler))
+    draws = sampler_seed(seed, task.name)
+    study = _open_study(handle, name, draws, sampler, _study_attrs(task, seed, policy, sampler))
     me = workers.WorkerIdentity.current()
     start, session = time.monotonic(), 0
     _emit(progress, study, budget, start, session)
@@ -331,7 +344,7 @@ def select(
                 break
             time.sleep(poll_s)
             continue
-        session += _round(study, handle, evaluator, task, n, me, budget, sampler, seed)
+        session += _round(study, handle, evaluator, task, n, me, budget, sampler, seed, draws)
         _emit(progress, study, budget, start, session)
     return _result(study, handle, name, session, time.monotonic() - start)
 
@@ -346,9 +359,10 @@ def _round(
     budget: int,
     sampler: SamplerConfig,
     seed: int,
+    draws: int,
 ) -> int:
-    """Ask, evaluate and tell one batch; returns the trials completed."""
-    asked = _ask_batch(study, n, me, budget, sampler, seed)
+    """Ask (TPE seeded by `draws`), evaluate (under `seed`) and tell one batch; returns the trials completed."""
+    asked = _ask_batch(study, n, me, budget, sampler, draws)
     if not asked:
         return 0
     try:

@@ -184,6 +184,27 @@ def test_same_seed_same_study_on_every_storage(tmp_path):
     assert len({tuple(p.values()) for p, _ in runs[0]}) == 40  # no repeated design
 
 
+def test_two_tasks_under_one_seed_search_apart_but_evaluate_alike():
+    """Each task's TPE draws its own designs; every design is still evaluated under the study's seed."""
+    task2 = load_task("task2")
+    seen: dict[str, list] = {}
+
+    def recorder(name):
+        def evaluator(designs: np.ndarray, seed: int) -> list[EvalResult]:
+            seen.setdefault(name, []).append((designs.copy(), seed))
+            return analytic.AnalyticEvaluator("bowl", TASK)(designs, seed)
+        return evaluator
+
+    for name, task in (("task1", TASK), ("task2", task2), ("task1 again", TASK)):
+        select(recorder(name), task, budget=20, storage=optuna.storages.InMemoryStorage(), seed=3,
+               sampler=SMALL, plan=BatchPlan(10), study_name="s")
+    first = {k: np.concatenate([d for d, _ in v]) for k, v in seen.items()}
+    assert np.array_equal(first["task1"], first["task1 again"])  # reproducible per task
+    assert not np.any(np.all(first["task1"] == first["task2"], axis=1))  # no trial drew the same design
+    assert {s for v in seen.values() for _, s in v} == {3}
+    assert loop.sampler_seed(3, "task1") != loop.sampler_seed(3, "task2") != loop.sampler_seed(4, "task2")
+
+
 def test_wheel_diameter_is_sampled_raw_and_snapped():
     seen = []
 
