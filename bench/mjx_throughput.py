@@ -6,7 +6,7 @@ command on one GPU and be divided. Two variants: `dogger_universal` vmaps over p
 (what training does), `dogger_nominal` shares one model (the anchor's set-up); both are the model as
 built. `dogger_env` is `dogger_universal` with the options the training env steps it with
 (`codesign.env.quadruped.stepping_model`: sensors off, joint ranges as terminations instead of limit
-rows), so the trainer's physics rate.
+rows): the physics rate the trainer sees.
 
 Run: python bench/mjx_throughput.py [--anchor ../shared/bench/mjx_throughput.py]   (env BATCHES="8192")
 With --anchor, the anchor script runs afterwards in subprocesses of the same command (MODELS=dogger_connect,
