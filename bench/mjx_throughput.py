@@ -12,7 +12,9 @@ Run: python bench/mjx_throughput.py [--anchor ../shared/bench/mjx_throughput.py]
 With --anchor, the anchor script runs afterwards in subprocesses of the same command (MODELS=dogger_connect,
 same BATCHES) twice: with its own solver settings (1 Newton iteration, 5 line-search: ~1.5 % of its envs
 go NaN, FINDINGS.md) and with ours (2 / 4, which keep every loop closed); the ratios ours / anchor
-`connect` are printed per batch size. SOLVER="it,ls" overrides our model's settings too.
+`connect` are printed per batch size. SOLVER="it,ls" overrides our model's settings too;
+VARIANTS="env,universal" picks variants; DISABLE="EQUALITY,CONTACT" (mjtDisableBit names without
+mjDSBL_) switches parts of the physics off in ours, to see what each costs.
 """
 
 from __future__ import annotations
@@ -72,6 +74,8 @@ def bench(name: str, batch: int, universal: bool, as_env: bool = False) -> tuple
         m = stepping_model(m, EnvConfig())
     if os.environ.get("SOLVER"):
         m.opt.iterations, m.opt.ls_iterations = (int(x) for x in os.environ["SOLVER"].split(","))
+    for flag in filter(None, os.environ.get("DISABLE", "").split(",")):  # e.g. DISABLE=EQUALITY: cost breakdown
+        m.opt.disableflags |= getattr(mujoco.mjtDisableBit, f"mjDSBL_{flag}")
     mx = mjx.put_model(m)
     rng = np.random.default_rng(0)
     designs = np.array([Design.from_box(rng.uniform(BOX_LOW, BOX_HIGH)).as_vector() for _ in range(batch)])
@@ -126,6 +130,8 @@ def main() -> None:
     print("jax", jax.__version__, "devices", jax.devices(), "mujoco", mujoco.__version__,
           "solver (iterations,ls_iterations)", ours_solver, flush=True)
     variants = {"universal": (True, False), "nominal": (False, False), "env": (True, True)}
+    if os.environ.get("VARIANTS"):
+        variants = {k: variants[k] for k in os.environ["VARIANTS"].split(",")}
     ours = {b: {k: bench(f"dogger_{k}", b, *v)[0] for k, v in variants.items()} for b in BATCHES}
     if not args.anchor:
         return
