@@ -33,3 +33,27 @@ def test_packaged_policy_walks_the_nominal_and_a_thesis_design():
         assert not r["fell"], r["label"]
         assert r["tracking_error"] < 0.1 and abs(r["vx_mean"] - 0.5) < 0.05, r
         assert 40.0 < r["cot"] < 150.0  # J/m at 6.5 kg and 0.5 m/s: 16.2 W of P_system alone is 32 J/m
+
+
+def test_the_solver_settings_are_converged_for_a_walking_policy(monkeypatch):
+    """The model's 2 Newton iterations give the same walk as 8: CoT within 2 %, speed within 0.01 m/s.
+
+    Measured while choosing them (8 designs, 20 s): 2 iterations are within 0.5 % of 8 in CoT; one
+    iteration, which would make the MJX step ~1.4× faster, changes CoT by +10 to +24 % (docs/model.md).
+    """
+    pytest.importorskip("jax")
+    from codesign.evaluation import evaluate_policy
+    from geometry import Design
+    from mjcf_builder import build, fields
+
+    designs = [Design.named("d1n"), Design.named("d2star")]
+    runs = {}
+    for label, (it, ls) in {"model": (build.SOLVER_ITERATIONS, build.LS_ITERATIONS), "converged": (8, 8)}.items():
+        monkeypatch.setattr(build, "SOLVER_ITERATIONS", it)
+        monkeypatch.setattr(build, "LS_ITERATIONS", ls)
+        fields.nominal_model.cache_clear()
+        runs[label] = evaluate_policy(packaged_policy_dir(), designs, speed=0.5, seconds=10.0)
+    fields.nominal_model.cache_clear()
+    for ours, ref in zip(runs["model"], runs["converged"]):
+        assert abs(ours["cot"] / ref["cot"] - 1) < 0.02, (ours["cot"], ref["cot"])
+        assert abs(ours["vx_mean"] - ref["vx_mean"]) < 0.01, (ours["vx_mean"], ref["vx_mean"])
