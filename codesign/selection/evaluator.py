@@ -78,7 +78,10 @@ class EvalResult:
 
 
 BatchEvaluator = Callable[[np.ndarray, int], Sequence[EvalResult]]
-"""(designs (B, 5) float64, seed) -> B results, in the order of the designs."""
+"""(designs (B, 5) float64, seed) -> B results, in the order of the designs.
+
+An evaluator may also have `reserve(n)`: `select` calls it once with the most designs a round of
+its plan will ask (the MJX evaluator then pads smaller rounds to that size, one compile)."""
 
 
 def objective_value(result: EvalResult, penalty: float) -> tuple[float, str]:

@@ -67,6 +67,11 @@ class BatchPlan:
         """For the GPU: one episode of 1000 designs costs only 1.4x one of 20 (FINDINGS.md)."""
         return cls(batch_size=batch_size)
 
+    def largest_round(self, budget: int, n_startup: int) -> int:
+        """The most designs one round of a fresh study with this budget asks."""
+        startup = min(n_startup, budget) if self.startup_batch is None else min(self.startup_batch, n_startup, budget)
+        return max(startup, min(self.batch_size, max(budget - n_startup, 0)), 1)
+
     def next_size(self, claimed: int, budget: int, n_startup: int) -> int:
         """Designs to ask now, given the trials `claimed` (complete + running) of the budget."""
         left = budget - claimed
@@ -325,6 +330,8 @@ def select(
     draws = sampler_seed(seed, task.name)
     study = _open_study(handle, name, draws, sampler, _study_attrs(task, seed, policy, sampler))
     me = workers.WorkerIdentity.current()
+    if hasattr(evaluator, "reserve"):  # e.g. the MJX evaluator pads smaller rounds to one compiled size
+        evaluator.reserve(plan.largest_round(budget, sampler.n_startup_trials))
     start, session = time.monotonic(), 0
     _emit(progress, study, budget, start, session)
     while True:

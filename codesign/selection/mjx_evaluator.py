@@ -5,6 +5,13 @@ codesign/rollout.py); the policy is deterministic; no domain randomisation (thes
 DR is not applied in design selection), but the task's disturbances are. CoT per Eq. 2-4 with the
 distance as the torso's path length in the ground plane. A design that falls or turns NaN is flagged
 and gets the task's penalty from the selection loop.
+
+Padding (on by default off the CPU): the episode compiles once per batch size, and on a GPU an
+episode is latency-bound (FINDINGS.md: 20 designs cost 14.5 s, 100 cost 16.6 s), so a call smaller
+than the largest batch compiled or reserved (`reserve`, which `select` calls with its plan's
+largest round) is padded with copies of its last design and the copies' results are dropped. The
+thesis scheme (100 start-up designs, then rounds of 20) and the large-batch mode then compile once.
+On the CPU the cost is per design, so there it pads only if asked.
 """
 
 from __future__ import annotations
@@ -23,7 +30,9 @@ WH = 3600.0
 class MjxEvaluator:
     """`MjxEvaluator(policy_dir, task)(designs (B, 5), seed) -> [EvalResult]`."""
 
-    def __init__(self, policy: str | Path, task: Task):
+    def __init__(self, policy: str | Path, task: Task, *, pad: bool | None = None):
+        import jax
+
         from codesign.env.config import EnvConfig
         from codesign.evaluation import checkpoint_file
         from codesign.ppo.export import load_policy
@@ -39,6 +48,13 @@ class MjxEvaluator:
         )
         self._env = None
         self._size = None
+        self.pad = jax.default_backend() != "cpu" if pad is None else bool(pad)
+        self._reserved = 0
+        self.compiled_sizes: list[int] = []  # batch sizes compiled so far, in order
+
+    def reserve(self, size: int) -> None:
+        """The largest batch coming: with padding on, every smaller call runs at this size."""
+        self._reserved = max(self._reserved, int(size))
 
     def _env_for(self, designs: np.ndarray):
         from codesign.env.bank import build_bank
@@ -47,12 +63,18 @@ class MjxEvaluator:
         bank = build_bank(self.config, designs=designs, randomise_torso=False)
         if self._env is None or self._size != len(designs):  # one compile per batch size
             self._env, self._size = QuadrupedEnv(self.config, bank=bank), len(designs)
+            self.compiled_sizes.append(len(designs))
         return self._env, self._env.rows_of(bank)
+
+    def _padded(self, designs: np.ndarray) -> np.ndarray:
+        size = max(len(designs), self._reserved, self._size or 0) if self.pad else len(designs)
+        return np.concatenate([designs, np.repeat(designs[-1:], size - len(designs), axis=0)])
 
     def __call__(self, designs: np.ndarray, seed: int) -> list[EvalResult]:
         from codesign.rollout import run_episode
 
-        env, rows = self._env_for(np.asarray(designs, dtype=np.float64))
+        designs = np.asarray(designs, dtype=np.float64)
+        env, rows = self._env_for(self._padded(designs))
         commands = self.task.commands(seed)
         ep = run_episode(env, self.policy, commands, seed=seed, rows=rows)
         return [self._result(ep, i) for i in range(len(designs))]

@@ -38,7 +38,7 @@ from codesign.selection import (
     workers,
 )
 from codesign.task import load_task
-from geometry.design import BOX_HIGH, BOX_LOW, snap_wheel_diameter
+from geometry.design import BOX_HIGH, BOX_LOW, Design, snap_wheel_diameter
 
 REPO = Path(__file__).resolve().parents[2]
 TASK = load_task("task1")
@@ -145,6 +145,8 @@ def test_batch_plans():
     assert BatchPlan.large(200).next_size(100, 1000, 100) == 200
     assert BatchPlan(batch_size=20, startup_batch=30).next_size(90, 1000, 100) == 10
     assert thesis.next_size(990, 1000, 100) == 10
+    assert thesis.largest_round(1000, 100) == 100 and BatchPlan.large(300).largest_round(1000, 100) == 300
+    assert thesis.largest_round(60, 100) == 60 and BatchPlan.large(300).largest_round(250, 100) == 150
     with pytest.raises(SelectionError, match="batch_size = 0"):
         BatchPlan(batch_size=0)
 
@@ -616,3 +618,25 @@ def test_charts_are_pngs_with_the_fig9_colours(tmp_path):
         for name in ("d2n", "d1star", "d2star"):  # purple d1n draws no bar: its change is 0
             rgb = np.array([int(DESIGN_COLOURS[name][i : i + 2], 16) for i in (1, 3, 5)])
             assert np.any(np.all(np.abs(pixels - rgb) <= 2, axis=1)), (path.name, name)
+
+
+def test_the_mjx_evaluator_pads_a_smaller_round_to_the_size_it_compiled():
+    """The thesis scheme's rounds of 20 after 100 start-up designs run in the start-up's compiled
+    episode on a GPU: padded rows change nothing for the real ones (float32 rounding) and no
+    second compile happens."""
+    pytest.importorskip("jax")
+    import dataclasses
+
+    from codesign.selection.mjx_evaluator import MjxEvaluator
+    from codesign.study.spec import packaged_policy_dir
+
+    task = dataclasses.replace(load_task("task1"), episode_steps=25)
+    evaluator = MjxEvaluator(packaged_policy_dir(), task, pad=True)
+    rng = np.random.default_rng(3)
+    designs = np.array([Design.from_box(rng.uniform(BOX_LOW, BOX_HIGH)).as_vector() for _ in range(4)])
+    evaluator.reserve(4)
+    full = evaluator(designs, seed=0)
+    part = evaluator(designs[:2], seed=0)
+    assert evaluator.compiled_sizes == [4] and len(part) == 2
+    for a, b in zip(full[:2], part):
+        assert a.distance > 0.01 and math.isclose(a.cot, b.cot, rel_tol=1e-4) and a.fell == b.fell
