@@ -17,16 +17,15 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import logging
-import os
 import platform
 import shutil
-import tempfile
 from importlib import metadata
 from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
 
+from printable.staging import staged_dir
 from robot import bundle as rb
 from robot.deploy_config import BUNDLE_FORMAT, DeployConfig
 from robot.errors import BundleError
@@ -213,36 +212,14 @@ def write_bundle(policy_arrays: Mapping[str, Any], design_vector: Any, deploy_pa
     params.setdefault("model", {})["file"] = _model_file(mjcf, deploy_params)
     config = deploy_config(design_vector, params)
     onnx_bytes = build_onnx(policy_arrays)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
-    try:
+    with staged_dir(out) as tmp:
         shutil.copytree(mjcf, tmp / rb.MODEL_DIR)
         (tmp / rb.POLICY_FILE).write_bytes(onnx_bytes)
         (tmp / rb.DEPLOY_FILE).write_text(config.to_toml())
         write_manifest(tmp, config)
         rb.load_bundle(tmp)
-        replace_dir(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     log.info("bundle written to %s", out)
     return out
-
-
-def replace_dir(src: Path, dst: Path) -> None:
-    """Rename `src` to `dst`; an existing `dst` is moved aside first and removed after."""
-    if not dst.exists():
-        os.rename(src, dst)
-        return
-    old = Path(tempfile.mkdtemp(prefix=f".{dst.name}.old-", dir=dst.parent))
-    os.rmdir(old)
-    os.rename(dst, old)
-    try:
-        os.rename(src, dst)
-    except OSError:
-        os.rename(old, dst)
-        raise
-    shutil.rmtree(old, ignore_errors=True)
 
 
 def deploy_params_from_spec(design: Any, spec: Any = None) -> dict[str, Any]:

@@ -14,10 +14,10 @@ import argparse
 import hashlib
 import json
 import shutil
-import tempfile
 from pathlib import Path
 
 from codesign.evaluation import checkpoint_file
+from printable.staging import staged_dir
 
 DEST = Path(__file__).parent / "policies" / "universal"
 MAX_BYTES = 5 * 2**20
@@ -81,21 +81,13 @@ def pack(run: Path, dest: Path = DEST, walk_json: Path | None = None, note: str 
                          "(train with checkpoint_env_state = false)")
     ckpt = load_checkpoint(ckpt_path)
     walk = json.loads(Path(walk_json).read_text()) if walk_json else None
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", dir=dest.parent))
-    try:
+    with staged_dir(dest) as tmp:
         (tmp / "checkpoints").mkdir()
         shutil.copy2(ckpt_path, tmp / "checkpoints" / ckpt_path.name)
         shutil.copy2(config, tmp / "config.toml")
         if walk_json:
             shutil.copy2(walk_json, tmp / "walk.json")
         (tmp / "README.md").write_text(_readme(ckpt, ckpt_path, walk, note))
-        if dest.exists():
-            shutil.rmtree(dest)
-        tmp.rename(dest)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return dest
 
 

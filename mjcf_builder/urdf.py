@@ -23,8 +23,6 @@ revolute joints that a ROS controller (or `joint_state_publisher`) drives.
 from __future__ import annotations
 
 import json
-import shutil
-import tempfile
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -296,14 +294,11 @@ def write_urdf_dir(design: Design, out: Path, *, force: bool = False, meshes: bo
     import mujoco
 
     from mjcf_builder.build import build
-    from printable.export import check_output_dir, commit_dir
+    from printable.staging import check_output_dir, staged_dir
 
     out = Path(out)
     check_output_dir(out, force)
-    out.resolve().parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.resolve().parent))
-    tmp.chmod(0o755)
-    try:
+    with staged_dir(out) as tmp:
         mesh_files = _write_meshes(design, tmp / MESH_DIR) if meshes else None
         model = build(design).compile()
         root = robot_element(design, model, mesh_files)
@@ -313,10 +308,6 @@ def write_urdf_dir(design: Design, out: Path, *, force: bool = False, meshes: bo
         if abs(float(loaded.body_mass.sum()) - summary["total_mass_kg"]) > 1e-6:
             raise RuntimeError("MuJoCo reads another total mass from the URDF than the MJCF has")
         (tmp / "README.md").write_text(_readme(design, model, summary))
-        commit_dir(tmp, out.resolve())
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return summary | {"path": str(out / URDF_FILE)}
 
 

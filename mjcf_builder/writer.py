@@ -13,8 +13,6 @@ Written into a temporary sibling directory and renamed at the end: a failure lea
 from __future__ import annotations
 
 import json
-import shutil
-import tempfile
 from pathlib import Path
 
 import mujoco
@@ -48,15 +46,12 @@ def _add_meshes(spec: mujoco.MjSpec, design: Design, meshes: dict[str, str], fra
 
 def write_model_dir(design: Design, out: Path, *, force: bool = False, meshes: bool = True) -> dict:
     """Write the model folder; returns a summary (files, masses)."""
-    from printable.export import check_output_dir, commit_dir
+    from printable.staging import check_output_dir, staged_dir
 
     spec_r = default_spec()
     out = Path(out)
     check_output_dir(out, force)
-    out.resolve().parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.resolve().parent))
-    tmp.chmod(0o755)
-    try:
+    with staged_dir(out) as tmp:
         mesh_files = _write_meshes(design, tmp / "assets") if meshes else {}
         from geometry.kinematics import LegLengths, frame_points
 
@@ -72,10 +67,6 @@ def write_model_dir(design: Design, out: Path, *, force: bool = False, meshes: b
         (tmp / "scene_payload.xml").write_text(scene_xml("dogger_payload.xml", "dogger scene with payload"))
         summary = _summary(design, tmp / "scene.xml")
         (tmp / "README.md").write_text(_readme(design, summary))
-        commit_dir(tmp, out.resolve())
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return summary
 
 

@@ -9,9 +9,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import os
-import shutil
-import tempfile
 import time
 from pathlib import Path
 
@@ -21,6 +18,7 @@ from geometry.catalogue import cad_value
 from geometry.design import Design
 from geometry.parts import Part, leg_parts
 from geometry.spec import PrintSettings, RobotSpec, default_spec
+from printable.staging import check_output_dir, staged_dir
 from printable.checks import CheckResult, boss_walls, design_checks, fits_bed, mesh_ok
 
 FORMATS = ("stl", "3mf", "step")
@@ -117,35 +115,6 @@ def manifest(design: Design, spec: RobotSpec, settings: PrintSettings, printed: 
     }
 
 
-def check_output_dir(out: Path, force: bool) -> None:
-    """Refuse a non-empty output without --force, or an output whose parent cannot be written."""
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise FileExistsError(f"{out} exists and is not a directory")
-    if out.is_dir() and any(out.iterdir()) and not force:
-        raise FileExistsError(f"{out} is not empty; pass --force to replace it")
-    parent = out.resolve().parent
-    probe = parent
-    while not probe.exists():
-        probe = probe.parent
-    if not probe.is_dir():
-        raise NotADirectoryError(f"cannot create {out}: {probe} is a file, not a directory")
-    if not os.access(probe, os.W_OK):
-        raise PermissionError(f"cannot write to {probe}: permission denied")
-
-
-def commit_dir(tmp: Path, out: Path) -> None:
-    """Rename the finished temporary directory onto `out`, replacing an old one only at the end."""
-    out.parent.mkdir(parents=True, exist_ok=True)
-    if out.exists():
-        old = out.with_name(f".{out.name}.old-{os.getpid()}")
-        out.rename(old)
-        tmp.rename(out)
-        shutil.rmtree(old, ignore_errors=True)
-    else:
-        tmp.rename(out)
-
-
 def export_design(design: Design, out: Path, *, formats: tuple[str, ...] = FORMATS, force: bool = False,
                   settings: PrintSettings | None = None, spec: RobotSpec | None = None) -> dict:
     """Write the design's print files and manifest into `out`; returns the manifest."""
@@ -157,15 +126,8 @@ def export_design(design: Design, out: Path, *, formats: tuple[str, ...] = FORMA
     out = Path(out)
     check_output_dir(out, force)
     printed, global_checks = prepare(design, spec, settings)
-    out.resolve().parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.resolve().parent))
-    tmp.chmod(0o755)
-    try:
+    with staged_dir(out) as tmp:
         files = {pp.part.name: _write_part(pp, tmp, formats) for pp in printed}
         data = manifest(design, spec, settings, printed, files, global_checks)
         (tmp / "manifest.json").write_text(json.dumps(data, indent=2) + "\n")
-        commit_dir(tmp, out.resolve())
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return data

@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any, Mapping, Protocol, Sequence
 
 from robot.errors import CommandError, CommandLost
+from robot.tcp import accept_while
 
 log = logging.getLogger(__name__)
 
@@ -235,17 +236,13 @@ class TcpCommandSource:
         self._thread.start()
 
     def _accept_loop(self) -> None:
-        while self._running.is_set():
-            try:
-                conn, addr = self._server.accept()
-            except TimeoutError:
-                continue
-            except OSError:
-                return
-            log.info("command client %s connected", addr)
-            with conn:
-                self._serve(conn)
-            log.info("command client %s gone", addr)
+        accept_while(self._server, self._running, self._serve_client)
+
+    def _serve_client(self, conn: socket.socket, addr: tuple) -> None:
+        log.info("command client %s connected", addr)
+        with conn:
+            self._serve(conn)
+        log.info("command client %s gone", addr)
 
     def _serve(self, conn: socket.socket) -> None:
         conn.settimeout(0.2)

@@ -16,6 +16,8 @@ import threading
 from pathlib import Path
 from typing import Any, Protocol, Sequence
 
+from robot.tcp import accept_while
+
 log = logging.getLogger(__name__)
 
 
@@ -80,17 +82,13 @@ class TcpTelemetrySink:
             t.start()
 
     def _accept_loop(self) -> None:
-        while self._running.is_set():
-            try:
-                conn, addr = self._server.accept()
-            except TimeoutError:
-                continue
-            except OSError:
-                return
-            conn.settimeout(1.0)
-            log.info("telemetry client %s connected", addr)
-            with self._lock:
-                self._clients.append(conn)
+        accept_while(self._server, self._running, self._add_client)
+
+    def _add_client(self, conn: socket.socket, addr: tuple) -> None:
+        conn.settimeout(1.0)
+        log.info("telemetry client %s connected", addr)
+        with self._lock:
+            self._clients.append(conn)
 
     def _send_loop(self) -> None:
         while True:

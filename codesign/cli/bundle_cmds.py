@@ -12,7 +12,6 @@ import re
 import shlex
 import shutil
 import subprocess
-import tempfile
 import uuid
 from pathlib import Path
 
@@ -35,18 +34,12 @@ def split_target(target: str) -> tuple[str | None, str]:
 
 def deploy_local(bundle: Path, dest: Path, force: bool) -> Path:
     """Copy `bundle` to `dest` via a temporary sibling and a rename."""
-    from codesign.bundle import replace_dir
+    from printable.staging import staged_dir
 
     if dest.exists() and not force:
         fail(f"{dest} exists; pass --force to replace it")
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.tmp-", dir=dest.parent))
-    try:
+    with staged_dir(dest) as tmp:
         shutil.copytree(bundle, tmp, dirs_exist_ok=True)
-        replace_dir(tmp, dest)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return dest
 
 

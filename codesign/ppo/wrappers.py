@@ -53,7 +53,23 @@ class Pending:
     reset_key: jax.Array
 
 
-class EpisodeWrapper:
+class _Wrapper:
+    """Passes the wrapped env's observation and action sizes through."""
+
+    env: Any
+
+    @property
+    def observation_size(self) -> int:
+        """Same as the wrapped env."""
+        return self.env.observation_size
+
+    @property
+    def action_size(self) -> int:
+        """Same as the wrapped env."""
+        return self.env.action_size
+
+
+class EpisodeWrapper(_Wrapper):
     """Ends episodes after ``episode_length`` steps and flags those ends as truncations.
 
     Args:
@@ -69,16 +85,6 @@ class EpisodeWrapper:
             raise ValueError(f"episode_length must be an int >= 1, got {episode_length!r}")
         self.env = env
         self.episode_length = episode_length
-
-    @property
-    def observation_size(self) -> int:
-        """Same as the wrapped env."""
-        return self.env.observation_size
-
-    @property
-    def action_size(self) -> int:
-        """Same as the wrapped env."""
-        return self.env.action_size
 
     def reset(self, rng: jax.Array) -> State:
         """Reset the env with a key split from ``rng``; keep the other half for the next reset."""
@@ -115,7 +121,7 @@ def _select(done: jax.Array, on_done: Any, otherwise: Any) -> Any:
     return jax.tree.map(pick, on_done, otherwise)
 
 
-class AutoReset:
+class AutoReset(_Wrapper):
     """Starts a new episode for an env the step it is done, from a precomputed reset.
 
     ``reset`` under ``vmap`` would run for every env on every step (the result is only selected
@@ -136,16 +142,6 @@ class AutoReset:
 
     def __init__(self, env: Any) -> None:
         self.env = env
-
-    @property
-    def observation_size(self) -> int:
-        """Same as the wrapped env."""
-        return self.env.observation_size
-
-    @property
-    def action_size(self) -> int:
-        """Same as the wrapped env."""
-        return self.env.action_size
 
     def reset(self, rng: jax.Array) -> State:
         """Reset the inner env and precompute the next episode start.
