@@ -30,44 +30,13 @@ from typing import Any
 
 import numpy as np
 
-from robot.energy import K_T, K_V, P_SYSTEM_W, R_OHM  # one set of constants for robot and training
+from robot.energy import EnergyError, PowerModel, motor_power_terms  # one Eq. 4 for robot and training
 
 N_MOTORS = 12
 JOULES_PER_WH = 3600.0
 
 
-class MetricError(ValueError):
-    """Invalid input to an energy or cost-of-transport computation."""
-
-
-@dataclasses.dataclass(frozen=True)
-class PowerModel:
-    """Constants of the motor power model (thesis Sec. III-D3, CyberGear datasheet).
-
-    Attributes:
-      resistance_ohm: R, winding resistance.
-      torque_constant_nm_per_a: K_T.
-      velocity_constant_v_s_per_rad: K_v (back-EMF constant).
-      system_power_w: P_system, the constant draw of the computer and other electronics.
-    """
-
-    resistance_ohm: float = R_OHM
-    torque_constant_nm_per_a: float = K_T
-    velocity_constant_v_s_per_rad: float = K_V
-    system_power_w: float = P_SYSTEM_W
-
-    def __post_init__(self) -> None:
-        for field in dataclasses.fields(self):
-            value = getattr(self, field.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise MetricError(f"PowerModel.{field.name} must be a number, got {value!r}")
-            if not math.isfinite(value) or value < 0.0:
-                raise MetricError(
-                    f"PowerModel.{field.name} = {value!r} is out of range; allowed: a finite value >= 0"
-                )
-        if self.torque_constant_nm_per_a == 0.0:
-            raise MetricError("PowerModel.torque_constant_nm_per_a = 0 is out of range; allowed: > 0")
-
+MetricError = EnergyError  # one error class for bad energy input, on the robot and in training
 
 DEFAULT_POWER_MODEL = PowerModel()
 
@@ -106,8 +75,7 @@ def power(tau: Any, qvel: Any, model: PowerModel = DEFAULT_POWER_MODEL, *, per_m
       P_mech in W, shape (...) (or (..., 12) with `per_motor`). P_total is this plus
       `model.system_power_w`. Negative values mean net regeneration (see the module docstring).
     """
-    kt = model.torque_constant_nm_per_a
-    per = (tau / kt) ** 2 * model.resistance_ohm + model.velocity_constant_v_s_per_rad * tau * qvel / kt
+    per = motor_power_terms(tau, qvel, model)
     return per if per_motor else per.sum(axis=-1)
 
 

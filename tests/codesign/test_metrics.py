@@ -34,8 +34,8 @@ def test_thesis_constants():
     m = DEFAULT_POWER_MODEL
     assert (
         m.resistance_ohm,
-        m.torque_constant_nm_per_a,
-        m.velocity_constant_v_s_per_rad,
+        m.torque_constant,
+        m.velocity_constant,
         m.system_power_w,
     ) == (R, KT, KV, PSYS)
     with pytest.raises(dataclasses.FrozenInstanceError):
@@ -93,8 +93,8 @@ def test_power_runs_in_jax_under_jit():
 def test_custom_power_model():
     model = PowerModel(
         resistance_ohm=1.0,
-        torque_constant_nm_per_a=1.0,
-        velocity_constant_v_s_per_rad=0.0,
+        torque_constant=1.0,
+        velocity_constant=0.0,
         system_power_w=0.0,
     )
     tau, qvel = _one_motor(10, 2.0, 5.0)
@@ -106,9 +106,9 @@ def test_custom_power_model():
     "field, value",
     [
         ("resistance_ohm", -1.0),
-        ("torque_constant_nm_per_a", 0.0),
+        ("torque_constant", 0.0),
         ("system_power_w", math.nan),
-        ("velocity_constant_v_s_per_rad", "x"),
+        ("velocity_constant", "x"),
     ],
 )
 def test_power_model_refuses_bad_constants(field, value):
