@@ -22,38 +22,46 @@ def test_packaged_policy_is_intact_and_small():
     assert re.search(r"env steps: ([\d,]+)", readme).group(1) == "150,077,440"  # Tab. VI's 150M, whole iterations
 
 
-def test_packaged_policy_walks_the_nominal_and_a_thesis_design():
-    pytest.importorskip("jax")
-    from codesign.evaluation import evaluate_policy
-    from geometry import Design
-
-    rows = evaluate_policy(packaged_policy_dir(), [Design.named("d1n"), Design.named("d2star")], speed=0.5,
-                           seconds=10.0)
-    for r in rows:
-        assert not r["fell"], r["label"]
-        assert r["tracking_error"] < 0.1 and abs(r["vx_mean"] - 0.5) < 0.05, r
-        assert 40.0 < r["cot"] < 150.0  # J/m at 6.5 kg and 0.5 m/s: 16.2 W of P_system alone is 32 J/m
+DESIGNS = ("d1n", "d2star")
 
 
-def test_the_solver_settings_are_converged_for_a_walking_policy(monkeypatch):
-    """The model's 2 Newton iterations give the same walk as 8: CoT within 2 %, speed within 0.01 m/s.
-
-    Measured while choosing them (8 designs, 20 s): 2 iterations are within 0.5 % of 8 in CoT; one
-    iteration, which would make the MJX step ~1.4× faster, changes CoT by +10 to +24 % (docs/model.md).
-    """
+def _walk(monkeypatch=None, solver=None) -> list[dict]:
+    """10 s at 0.5 m/s on d1n and d2star; `solver` = (iterations, line searches) replaces the model's."""
     pytest.importorskip("jax")
     from codesign.evaluation import evaluate_policy
     from geometry import Design
     from mjcf_builder import build, fields
 
-    designs = [Design.named("d1n"), Design.named("d2star")]
-    runs = {}
-    for label, (it, ls) in {"model": (build.SOLVER_ITERATIONS, build.LS_ITERATIONS), "converged": (8, 8)}.items():
-        monkeypatch.setattr(build, "SOLVER_ITERATIONS", it)
-        monkeypatch.setattr(build, "LS_ITERATIONS", ls)
-        fields.nominal_model.cache_clear()
-        runs[label] = evaluate_policy(packaged_policy_dir(), designs, speed=0.5, seconds=10.0)
+    if solver:
+        monkeypatch.setattr(build, "SOLVER_ITERATIONS", solver[0])
+        monkeypatch.setattr(build, "LS_ITERATIONS", solver[1])
     fields.nominal_model.cache_clear()
-    for ours, ref in zip(runs["model"], runs["converged"]):
+    try:
+        return evaluate_policy(packaged_policy_dir(), [Design.named(n) for n in DESIGNS], speed=0.5, seconds=10.0)
+    finally:
+        if solver:
+            monkeypatch.undo()
+        fields.nominal_model.cache_clear()
+
+
+@pytest.fixture(scope="module")
+def walked() -> list[dict]:
+    return _walk()
+
+
+def test_packaged_policy_walks_the_nominal_and_a_thesis_design(walked):
+    for r in walked:
+        assert not r["fell"], r["label"]
+        assert r["tracking_error"] < 0.1 and abs(r["vx_mean"] - 0.5) < 0.05, r
+        assert 40.0 < r["cot"] < 150.0  # J/m at 6.5 kg and 0.5 m/s: 16.2 W of P_system alone is 32 J/m
+
+
+def test_the_solver_settings_are_converged_for_a_walking_policy(walked, monkeypatch):
+    """The model's 2 Newton iterations give the same walk as 8: CoT within 2 %, speed within 0.01 m/s.
+
+    Measured while choosing them (8 designs, 20 s): 2 iterations are within 0.5 % of 8 in CoT; one
+    iteration, which would make the MJX step ~1.4× faster, changes CoT by +10 to +24 % (docs/model.md).
+    """
+    for ours, ref in zip(walked, _walk(monkeypatch, solver=(8, 8))):
         assert abs(ours["cot"] / ref["cot"] - 1) < 0.02, (ours["cot"], ref["cot"])
         assert abs(ours["vx_mean"] - ref["vx_mean"]) < 0.01, (ours["vx_mean"], ref["vx_mean"])

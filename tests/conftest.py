@@ -1,0 +1,28 @@
+"""Suite-wide set-up: one JAX compilation cache for the whole run.
+
+Many tests compile the same XLA programs (the smoke trainer's step, the evaluation episode) from
+fresh closures, in this process and in the worker processes they start; JAX's persistent cache
+keys on the program, so the second compile of each is a disk read. The cache lives in a temporary
+folder for this run only (removed at the end), so no run sees another's programs.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+
+_OWN_CACHE: str | None = None
+
+
+def pytest_configure(config) -> None:
+    global _OWN_CACHE
+    if "JAX_COMPILATION_CACHE_DIR" not in os.environ:  # before any test module imports jax
+        _OWN_CACHE = tempfile.mkdtemp(prefix="dogger-jax-cache-")
+        os.environ["JAX_COMPILATION_CACHE_DIR"] = _OWN_CACHE
+        os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "2")
+
+
+def pytest_unconfigure(config) -> None:
+    if _OWN_CACHE:
+        shutil.rmtree(_OWN_CACHE, ignore_errors=True)
