@@ -27,8 +27,16 @@ from robot.energy import P_SYSTEM_W
 WH = 3600.0
 
 
+def pad_rows(designs: np.ndarray, size: int) -> np.ndarray:
+    """`designs` (n, 5) with copies of its last row appended up to `size` rows (n <= size)."""
+    return np.concatenate([designs, np.repeat(designs[-1:], size - len(designs), axis=0)])
+
+
 class MjxEvaluator:
-    """`MjxEvaluator(policy_dir, task)(designs (B, 5), seed) -> [EvalResult]`."""
+    """`MjxEvaluator(policy_dir, task)(designs (B, 5), seed) -> [EvalResult]`; the call's episode
+    (`codesign.rollout.Episode`, padded rows included) stays in `last_episode` for tracking curves."""
+
+    last_episode = None
 
     def __init__(self, policy: str | Path, task: Task, *, pad: bool | None = None):
         import jax
@@ -67,8 +75,7 @@ class MjxEvaluator:
         return self._env, self._env.rows_of(bank)
 
     def _padded(self, designs: np.ndarray) -> np.ndarray:
-        size = max(len(designs), self._reserved, self._size or 0) if self.pad else len(designs)
-        return np.concatenate([designs, np.repeat(designs[-1:], size - len(designs), axis=0)])
+        return pad_rows(designs, max(len(designs), self._reserved, self._size or 0)) if self.pad else designs
 
     def __call__(self, designs: np.ndarray, seed: int) -> list[EvalResult]:
         from codesign.rollout import run_episode
@@ -77,6 +84,7 @@ class MjxEvaluator:
         env, rows = self._env_for(self._padded(designs))
         commands = self.task.commands(seed)
         ep = run_episode(env, self.policy, commands, seed=seed, rows=rows)
+        self.last_episode = ep
         return [self._result(ep, i) for i in range(len(designs))]
 
     def _result(self, ep, i: int) -> EvalResult:

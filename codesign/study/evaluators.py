@@ -17,28 +17,14 @@ from pathlib import Path
 import numpy as np
 
 from codesign.selection.evaluator import EvalResult
-from codesign.selection.mjx_evaluator import MjxEvaluator
+from codesign.selection.mjx_evaluator import MjxEvaluator, pad_rows
 from codesign.task import Task
-
-
-class RecordingEvaluator(MjxEvaluator):
-    """An `MjxEvaluator` that keeps the last call's `codesign.rollout.Episode` (for tracking curves)."""
-
-    last_episode = None
-
-    def __call__(self, designs: np.ndarray, seed: int) -> list[EvalResult]:
-        from codesign.rollout import run_episode
-
-        env, rows = self._env_for(np.asarray(designs, dtype=np.float64))
-        ep = run_episode(env, self.policy, self.task.commands(seed), seed=seed, rows=rows)
-        self.last_episode = ep
-        return [self._result(ep, i) for i in range(len(designs))]
 
 
 class PaddedEvaluator:
     """Evaluate any number of designs in chunks of exactly `batch` rows (padding with the last)."""
 
-    def __init__(self, inner: RecordingEvaluator, batch: int) -> None:
+    def __init__(self, inner: MjxEvaluator, batch: int) -> None:
         self.inner, self.batch = inner, int(batch)
 
     def run(self, designs: np.ndarray, seed: int) -> tuple[list[EvalResult], np.ndarray]:
@@ -50,8 +36,7 @@ class PaddedEvaluator:
         for start in range(0, n, self.batch):
             chunk = designs[start:start + self.batch]
             k = len(chunk)
-            if k < self.batch:
-                chunk = np.concatenate([chunk, np.repeat(chunk[-1:], self.batch - k, axis=0)])
+            chunk = pad_rows(chunk, self.batch)
             results += list(self.inner(chunk, seed))[:k]
             vx.append(np.asarray(self.inner.last_episode.forward_velocity)[:k])
         return results, np.concatenate(vx, axis=0)
@@ -66,7 +51,7 @@ _CACHE: dict[tuple[str, str, int], PaddedEvaluator] = {}
 def evaluator_for(checkpoint: Path, checkpoint_sha: str, task: Task, batch: int) -> PaddedEvaluator:
     key = (checkpoint_sha, task.digest(), int(batch))
     if key not in _CACHE:
-        _CACHE[key] = PaddedEvaluator(RecordingEvaluator(Path(checkpoint), task), batch)
+        _CACHE[key] = PaddedEvaluator(MjxEvaluator(Path(checkpoint), task, pad=False), batch)
     return _CACHE[key]
 
 
