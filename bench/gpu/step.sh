@@ -1,0 +1,27 @@
+# The GPU measurements still owed, one step per lent-machine command (each fits its 10 minutes with
+# slack; logs go into $OUT, which comes back even when a command is killed). Run on the machine as
+#   bash bench/gpu/step.sh STEP        (carry .whl and .anchors; see docs/benchmarks.md)
+# Steps, in the order to run them (one after another on one warm machine for back-to-back figures):
+#   physics    raw MJX env steps/s of ours (env, universal) and of the anchor's connect model  (~190 s)
+#   go1        the Playground Go1 anchor, 50M steps: its steady env steps/s                    (~320 s)
+#   train      our `paper` training for 240 s: compile time and steady env steps/s            (~320 s)
+#   select     1000 task-1 trials: large batches of 450, and the thesis scheme (2 rounds)      (~450 s)
+set -u
+step=${1:?usage: bash bench/gpu/step.sh physics|go1|train|select}
+out=${OUT:-/tmp/out}
+mkdir -p "$out"
+. bench/gpu/setup.sh > "$out/setup.log" 2>&1 || { cat "$out/setup.log"; exit 3; }
+case $step in
+  physics) VARIANTS=env,universal timeout 500 python3 bench/mjx_throughput.py --anchor .anchors/mjx_throughput.py \
+             > "$out/physics.log" 2>&1 ;;
+  go1)     timeout 540 python3 .anchors/playground_go1_train.py 50e6 > "$out/go1.log" 2>&1 ;;
+  train)   rm -rf runs/gpu_rate
+           timeout 540 python3 -m codesign train --preset paper --config bench/gpu_paper.toml --out runs/gpu_rate \
+             --time-limit 240 > "$out/train.log" 2>&1 ;;
+  select)  timeout 540 python3 bench/selection_time.py codesign/policies/universal --task task1 --trials 1000 \
+             --large-batch 450 --thesis-rounds 2 > "$out/select.log" 2>&1 ;;
+  *) echo "unknown step $step; allowed: physics, go1, train, select"; exit 2 ;;
+esac
+rc=$?
+grep -v -i -e "warn" -e "failed to import" "$out/$step.log" | tail -25
+exit $rc
