@@ -11,6 +11,15 @@ import typer
 from codesign.cli._common import console, err_console, fail, quiet_mjx_import, refusals
 
 UNTIL_HELP = "stop after this stage: policy, select, evaluate, export, bundle or report"
+TIME_LIMIT_HELP = ("wall seconds for this run; then stop at the next training checkpoint, selection round "
+                   "or stage, keep the work and exit 3 (resume continues)")
+TIME_LIMIT_EXIT = 3
+
+
+def _time_limit(seconds: Optional[float]) -> Optional[float]:
+    if seconds is not None and not seconds > 0:
+        fail(f"--time-limit = {seconds} is out of range; allowed: > 0 seconds")
+    return seconds
 study_app = typer.Typer(help="Co-design studies: policy → selection → print files, bundle and report.",
                         no_args_is_help=True)
 
@@ -43,6 +52,10 @@ def _summary(result) -> None:
     skipped = [o.name for o in result.outcomes if o.status == "skipped"]
     console.print(f"study folder {root}: ran {', '.join(ran) or 'nothing'}"
                   + (f"; skipped {', '.join(skipped)}" if skipped else ""), soft_wrap=True)
+    if result.stopped_in:
+        err_console.print(f"stopped at the time limit in the {result.stopped_in} stage, its work kept; "
+                          f"`dogger study resume {root}` continues", markup=False, soft_wrap=True)
+        raise typer.Exit(TIME_LIMIT_EXIT)
     if not result.selected or not (root / "evaluate").is_dir():
         return
     table = Table(title="selected designs")
@@ -78,6 +91,7 @@ def run_command(
     redo: Annotated[Optional[str],
                     typer.Option("--redo", help="stages to run again, comma-separated")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="stage lines only, no progress")] = False,
+    time_limit: Annotated[Optional[float], typer.Option("--time-limit", help=TIME_LIMIT_HELP)] = None,
 ) -> None:
     """Run a co-design study: train (or reuse) the policy, select a design per task, compare, export
     print files and the model, bundle the policy, write the report. Rerun to continue it."""
@@ -90,7 +104,7 @@ def run_command(
         folder = out or Path("runs") / spec.name
         try:
             result = run_study(spec, folder, say=_say(quiet), until=until_stage,
-                               redo=_stage_list(redo, "--redo"))
+                               redo=_stage_list(redo, "--redo"), time_limit_s=_time_limit(time_limit))
         except KeyboardInterrupt:
             fail(f"interrupted; `dogger study resume {folder}` continues where it stopped", 130)
     _summary(result)
@@ -103,6 +117,7 @@ def resume_command(
     redo: Annotated[Optional[str],
                     typer.Option("--redo", help="stages to run again, comma-separated")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="stage lines only, no progress")] = False,
+    time_limit: Annotated[Optional[float], typer.Option("--time-limit", help=TIME_LIMIT_HELP)] = None,
 ) -> None:
     """Continue a study where it stopped (from the folder's own study.toml)."""
     with refusals():
@@ -112,7 +127,7 @@ def resume_command(
         quiet_mjx_import()
         try:
             result = resume_study(folder, say=_say(quiet), until=until_stage,
-                                  redo=_stage_list(redo, "--redo"))
+                                  redo=_stage_list(redo, "--redo"), time_limit_s=_time_limit(time_limit))
         except KeyboardInterrupt:
             fail(f"interrupted; `dogger study resume {folder}` continues where it stopped", 130)
     _summary(result)

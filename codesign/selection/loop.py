@@ -281,6 +281,7 @@ def select(
     wait_for_others: bool = True,
     poll_s: float = 1.0,
     progress: Callable[[Progress], None] | None = None,
+    stop_after_s: float | None = None,
 ) -> SelectionResult:
     """Run (or continue) a TPE design-selection study until it holds `budget` COMPLETE trials.
 
@@ -302,6 +303,8 @@ def select(
         them (and take over their trials if they die) instead of returning at once.
       poll_s: seconds between looks while waiting.
       progress: called once the study is open, then after every round.
+      stop_after_s: return after the first round that ends this many seconds or more after the
+        call began (at least one round runs); the next call continues the study.
 
     Returns:
       The study's best design so far (`SelectionResult`).
@@ -353,6 +356,8 @@ def select(
             continue
         session += _round(study, handle, evaluator, task, n, me, budget, sampler, seed, draws)
         _emit(progress, study, budget, start, session)
+        if stop_after_s is not None and time.monotonic() - start >= stop_after_s:
+            break
     return _result(study, handle, name, session, time.monotonic() - start)
 
 

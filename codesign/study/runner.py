@@ -55,7 +55,7 @@ Say = Callable[[str], None]
 @dataclasses.dataclass
 class StageOutcome:
     name: str
-    status: str  # "ran" | "skipped"
+    status: str  # "ran" | "skipped" | "stopped" (at the time limit)
     seconds: float
     reason: str = ""
 
@@ -65,20 +65,31 @@ class StudyResult:
     root: Path
     outcomes: list[StageOutcome]
     selected: dict[str, dict[str, Any]]  # task -> select summary (best design, value, ...)
+    stopped_in: str | None = None  # the stage the time limit stopped, None when the run finished
 
     @property
     def report(self) -> Path:
         return self.root / "report" / "index.html"
 
 
+class TimeLimitReached(Exception):
+    """Raised inside a stage that stopped at the study's time limit with its work kept for resume."""
+
+
 class Context:
     """What the stages share: the spec, the folder, the loaded tasks, hooks and messages."""
 
-    def __init__(self, spec: StudySpec, folder: state.StudyFolder, say: Say, hook: Hook | None) -> None:
+    def __init__(self, spec: StudySpec, folder: state.StudyFolder, say: Say, hook: Hook | None,
+                 deadline: float | None = None) -> None:
         self.spec, self.folder, self.root = spec, folder, folder.root
         self.tasks = spec.load_tasks()
         self.say = say
         self._hook = hook
+        self.deadline = deadline  # time.monotonic() at which to stop, or None
+
+    def time_left(self) -> float | None:
+        """Seconds to the time limit (<= 0 once past it), or None without a limit."""
+        return None if self.deadline is None else self.deadline - time.monotonic()
 
     def hook(self, point: str, **info: Any) -> None:
         if self._hook is not None:
@@ -134,8 +145,12 @@ def stage_policy(ctx: Context, work: Path) -> dict[str, Any]:
             ctx.say(f"  train {steps:,} env steps" + (f", return {ret:.4g}" if ret is not None else ""))
             ctx.hook("policy", env_steps=steps)
 
+        left = ctx.time_left()
         result = training.run(spec.preset, work, config_file=cfg, overrides=spec.training_overrides(),
-                              resume=resume, progress_fn=progress)
+                              resume=resume, progress_fn=progress,
+                              stop_after_s=None if left is None else max(left, 0.0))
+        if not result.complete:
+            raise TimeLimitReached(f"training checkpointed at {result.env_steps:,} env steps")
         ckpt = checkpoint_file(work)
         info = {"source": "train", "preset": spec.preset, "checkpoint": ckpt.relative_to(work).as_posix(),
                 "env_steps": int(result.env_steps), "sha256": state.sha256_file(ckpt)}
@@ -186,7 +201,7 @@ def stage_select(ctx: Context, work: Path) -> dict[str, Any]:
                             study_name=task.name, seed=spec.seed,
                             plan=BatchPlan(batch_size=spec.batch, startup_batch=spec.batch),
                             sampler=SamplerConfig(n_startup_trials=spec.startup_trials),
-                            policy=ctx.policy_tag(), progress=progress)
+                            policy=ctx.policy_tag(), progress=progress, stop_after_s=ctx.time_left())
             study = optuna.load_study(study_name=task.name, storage=handle.storage)
             trials = [{"number": t.number, "state": t.state.name, "value": _finite(t.value),
                        "params": {k: float(v) for k, v in t.params.items()},
@@ -195,6 +210,8 @@ def stage_select(ctx: Context, work: Path) -> dict[str, Any]:
                       for t in study.trials]
         finally:
             _close_sqlite(handle, db)
+        if result.n_complete < spec.trials:
+            raise TimeLimitReached(f"{task.name}: {result.n_complete}/{spec.trials} trials kept")
         summary = {
             "task": task.name, "task_digest": task.digest(), "seed": spec.seed, "storage": f"{task.name}.db",
             "study_name": task.name, "n_complete": result.n_complete, "best_trial": result.best_trial,
@@ -331,7 +348,8 @@ def _task_files(spec: StudySpec) -> tuple[list[str], dict[str, str]]:
 
 
 def run_study(spec: StudySpec, out: str | Path, *, say: Say = print, hook: Hook | None = None,
-              until: str | None = None, redo: tuple[str, ...] = ()) -> StudyResult:
+              until: str | None = None, redo: tuple[str, ...] = (),
+              time_limit_s: float | None = None) -> StudyResult:
     """Run (or continue) the study `spec` in the folder `out`.
 
     Args:
@@ -341,6 +359,9 @@ def run_study(spec: StudySpec, out: str | Path, *, say: Say = print, hook: Hook 
       hook: `hook(point, info)` called inside the stages (tests use it to interrupt a study).
       until: stop after this stage.
       redo: stages to run again even if valid (later stages follow when their inputs change).
+      time_limit_s: wall seconds for this call. Past them the study stops at the next safe point
+        (a training iteration, a selection round, or before the next stage; the first stage to run
+        always makes some progress) and `StudyResult.stopped_in` names the stage; rerunning continues.
 
     Raises:
       StudyError: the folder holds another study, version or robot spec; or it is in use.
@@ -354,7 +375,8 @@ def run_study(spec: StudySpec, out: str | Path, *, say: Say = print, hook: Hook 
         if new:
             refs, files = _task_files(spec)
             folder.create(spec.to_toml(refs), files)
-        ctx = Context(spec, folder, say, hook)
+        deadline = None if time_limit_s is None else time.monotonic() + time_limit_s
+        ctx = Context(spec, folder, say, hook, deadline)
         outcomes: list[StageOutcome] = []
         last = STAGE_NAMES.index(until) if until else len(STAGE_NAMES) - 1
         for i, name in enumerate(STAGE_NAMES[: last + 1]):
@@ -368,12 +390,23 @@ def run_study(spec: StudySpec, out: str | Path, *, say: Say = print, hook: Hook 
                 say(f"[{i + 1}/{len(STAGE_NAMES)}] {name}: skipped (done, inputs unchanged)")
                 outcomes.append(StageOutcome(name, "skipped", 0.0))
                 continue
+            left = ctx.time_left()
+            if left is not None and left <= 0 and any(o.status == "ran" for o in outcomes):
+                say(f"[{i + 1}/{len(STAGE_NAMES)}] {name}: not started (time limit)")
+                outcomes.append(StageOutcome(name, "stopped", 0.0, "time limit"))
+                return StudyResult(folder.root, outcomes, {}, stopped_in=name)
             say(f"[{i + 1}/{len(STAGE_NAMES)}] {name}: running ({why})")
             if folder.entry(name) is not None:
                 folder.forget(name)
             work = folder.fresh_partial(name, inputs, keep_matching=name in ("policy", "select"))
             tic = time.perf_counter()
-            info = STAGES[name](ctx, work)
+            try:
+                info = STAGES[name](ctx, work)
+            except TimeLimitReached as stop:
+                seconds = time.perf_counter() - tic
+                say(f"[{i + 1}/{len(STAGE_NAMES)}] {name}: stopped at the time limit after {seconds:.1f} s ({stop})")
+                outcomes.append(StageOutcome(name, "stopped", seconds, str(stop)))
+                return StudyResult(folder.root, outcomes, {}, stopped_in=name)
             seconds = time.perf_counter() - tic
             folder.commit(name, inputs, work, keep=_stable, seconds=seconds, info=info)
             say(f"[{i + 1}/{len(STAGE_NAMES)}] {name}: done in {seconds:.1f} s")

@@ -292,6 +292,19 @@ def test_sqlite_study_resumes_exactly(tmp_path):
         select(ev, load_task("task2"), budget=60, study_name=first.study_name, **kwargs)
 
 
+def test_a_time_limited_call_stops_after_a_round_and_the_next_continues(tmp_path):
+    url = f"sqlite:///{tmp_path}/limit.db"
+    ev = make_evaluator("analytic:bowl", TASK)
+    kwargs = dict(storage=url, seed=4, sampler=SMALL, plan=BatchPlan(10), policy="analytic:bowl")
+    first = select(ev, TASK, budget=50, stop_after_s=0.0, **kwargs)
+    assert first.n_complete == first.session_trials == 20  # one round (the 20 start-up trials), then the limit
+    rest = select(ev, TASK, budget=50, **kwargs)
+    assert rest.session_trials == 30 and rest.n_complete == 50
+    whole = select(ev, TASK, budget=50, **(kwargs | {"storage": f"sqlite:///{tmp_path}/whole.db"}))
+    assert [(t.params, t.value) for t in _trials(url, rest.study_name)] == [
+        (t.params, t.value) for t in _trials(f"sqlite:///{tmp_path}/whole.db", whole.study_name)]
+
+
 @pytest.mark.parametrize("kind", ["sqlite", "journal"])
 def test_killed_worker_loses_nothing_and_counts_nothing_twice(tmp_path, kind):
     url, study, policy = _url(kind, tmp_path), "kill", "analytic:bowl:0.4"

@@ -185,6 +185,31 @@ def _outputs(root: Path) -> dict:
     }
 
 
+def test_a_time_limited_study_stops_at_safe_points_and_continues(smoke_study, tmp_path):
+    """--time-limit: the first stage to run makes progress, the next waits; a selection round is
+    kept; exit 3 until done (for GPU jobs with a wall-time limit)."""
+    spec_file = tmp_path / "limited.toml"
+    spec_file.write_text(
+        "[study]\nname = \"limited\"\npreset = \"smoke\"\n"
+        f"policy = \"{smoke_study['dir'] / 'policy'}\"\n"
+        "seed = 0\ntasks = [\"task1\"]\ntrials = 8\nbatch = 4\nstartup_trials = 4\nepisode_steps = 50\n")
+    folder = tmp_path / "limited"
+    first = run_study(load_study(spec_file), folder, say=lambda _: None, time_limit_s=1e-3)
+    assert first.stopped_in == "select" and [o.status for o in first.outcomes] == ["ran", "stopped"]
+    lines: list[str] = []
+    second = resume_study(folder, say=lines.append, time_limit_s=1e-3)
+    assert second.stopped_in == "select" and [o.status for o in second.outcomes] == ["skipped", "stopped"]
+    assert any("select task1: 4/8 trials" in line for line in lines)  # one round, then the limit
+    assert (folder / ".partial" / "select" / "task1.db").is_file()
+    r = runner.invoke(app, ["study", "resume", str(folder), "--time-limit", "0.001"])
+    assert r.exit_code == 3 and "stopped at the time limit in the evaluate stage" in flat(r.output), r.output
+    record = json.loads((folder / "stages.json").read_text())
+    assert list(record["stages"]) == ["policy", "select"]
+    assert json.loads((folder / "select" / "task1.json").read_text())["n_complete"] == 8
+    r = runner.invoke(app, ["study", "resume", str(folder), "--time-limit", "0"])
+    assert r.exit_code == 2 and "--time-limit = 0.0 is out of range" in flat(r.output)
+
+
 def test_a_killed_study_resumes_to_the_same_outputs(smoke_study, tmp_path):
     """Two rounds of selection; killed after the first round, then inside the export stage."""
     spec_file = tmp_path / "resume.toml"
