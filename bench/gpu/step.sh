@@ -6,8 +6,9 @@
 #   go1        the Playground Go1 anchor, 50M steps: its steady env steps/s                    (~320 s)
 #   train      our `paper` training for 240 s: compile time and steady env steps/s            (~320 s)
 #   select     1000 task-1 trials: large batches of 450, and the thesis scheme (2 rounds)      (~450 s)
+#   study      the paper study with the shipped policy, 500 s at a time; repeat until it says done
 set -u
-step=${1:?usage: bash bench/gpu/step.sh physics|go1|train|select}
+step=${1:?usage: bash bench/gpu/step.sh physics|go1|train|select|study}
 out=${OUT:-/tmp/out}
 mkdir -p "$out"
 . bench/gpu/setup.sh > "$out/setup.log" 2>&1 || { cat "$out/setup.log"; exit 3; }
@@ -20,7 +21,13 @@ case $step in
              --time-limit 240 > "$out/train.log" 2>&1 ;;
   select)  timeout 540 python3 bench/selection_time.py codesign/policies/universal --task task1 --trials 1000 \
              --large-batch 450 --thesis-rounds 2 > "$out/select.log" 2>&1 ;;
-  *) echo "unknown step $step; allowed: physics, go1, train, select"; exit 2 ;;
+  study)   if [ -d runs/paper_study ]; then what="resume runs/paper_study"
+           else what="run bench/gpu_paper_study.toml --out runs/paper_study"; fi
+           timeout 560 python3 -m codesign study $what --time-limit 500 -q > "$out/study.log" 2>&1; r=$?
+           # bring the folder back (carry it to the next machine; print files are rebuilt on resume)
+           tar czf "$out/paper_study.tgz" --exclude='*.stl' --exclude='*.3mf' --exclude='*.step' runs/paper_study
+           (exit $r) ;;
+  *) echo "unknown step $step; allowed: physics, go1, train, select, study"; exit 2 ;;
 esac
 rc=$?
 grep -v -i -e "warn" -e "failed to import" "$out/$step.log" | tail -25
