@@ -20,6 +20,8 @@ def _time_limit(seconds: Optional[float]) -> Optional[float]:
     if seconds is not None and not seconds > 0:
         fail(f"--time-limit = {seconds} is out of range; allowed: > 0 seconds")
     return seconds
+
+
 study_app = typer.Typer(help="Co-design studies: policy → selection → print files, bundle and report.",
                         no_args_is_help=True)
 
