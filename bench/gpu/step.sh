@@ -20,7 +20,7 @@ case $step in
            timeout 540 python3 -m codesign train --preset paper --config bench/gpu_paper.toml --out runs/gpu_rate \
              --time-limit 240 > "$out/train.log" 2>&1 ;;
   select)  timeout 540 python3 bench/selection_time.py codesign/policies/universal --task task1 --trials 1000 \
-             --large-batch 450 --thesis-rounds 2 > "$out/select.log" 2>&1 ;;
+             --large-batch 450 --thesis-rounds 2 --storage journal > "$out/select.log" 2>&1 ;;
   study)   if [ -d runs/paper_study ]; then what="resume runs/paper_study"
            else what="run bench/gpu_paper_study.toml --out runs/paper_study"; fi
            timeout 560 python3 -m codesign study $what --time-limit 500 -q > "$out/study.log" 2>&1; r=$?
