@@ -37,6 +37,9 @@ def test_the_shipped_studies_are_valid():
     p = specs["paper"]
     assert (p.trials, p.batch, p.startup_trials, p.episode_steps) == (1000, 20, 100, None)
     assert len(STAGE_NAMES) == 6
+    gpu = load_study(root.parents[1] / "bench" / "gpu_paper_study.toml")  # the paper study, shipped policy
+    assert (gpu.policy, gpu.trials, gpu.batch, gpu.startup_trials, gpu.episode_steps, gpu.task_names) == (
+        "packaged", p.trials, p.batch, p.startup_trials, None, p.task_names)
 
 
 def test_digest_is_stable_and_follows_what_changes_results(tmp_path):
