@@ -4,9 +4,10 @@ Same method as ../shared/bench/mjx_throughput.py (one env step = 5 physics steps
 median of 5 rollouts, standing controls + N(0, 0.05) noise held constant), so the two can run in one
 command on one GPU and be divided. Two variants: `dogger_universal` vmaps over per-env design fields
 (what training does), `dogger_nominal` shares one model (the anchor's set-up); both are the model as
-built. `dogger_env` is `dogger_universal` with the options the training env steps it with
+built. `dogger_env` is `dogger_universal` stepped as the training env steps it
 (`codesign.env.quadruped.stepping_model`: sensors off, joint ranges as terminations instead of limit
-rows): the physics rate the trainer sees.
+rows; `codesign.env.physics.step`: the solver's Newton iterations unrolled): the physics rate the
+trainer sees. `dogger_env_loop` is the same with `mjx.step` (the iterations in a while loop).
 
 Run: python bench/mjx_throughput.py [--anchor ../shared/bench/mjx_throughput.py]   (env BATCHES="8192")
 With --anchor, the anchor script runs afterwards in subprocesses of the same command (MODELS=dogger_connect,
@@ -37,6 +38,7 @@ with contextlib.redirect_stdout(io.StringIO()):
     from mujoco import mjx
 
 from geometry.design import BOX_HIGH, BOX_LOW, Design
+from codesign.env import physics
 from codesign.env.config import EnvConfig
 from codesign.env.quadruped import stepping_model
 from mjcf_builder.fields import design_fields, mjx_batched, nominal_model
@@ -45,10 +47,10 @@ BATCHES = [int(b) for b in os.environ.get("BATCHES", "8192").split(",")]
 SUBSTEPS, UNROLL, REPS = 5, 20, 5
 
 
-def _rollout_fn(step_model, in_axes):
+def _rollout_fn(step_model, in_axes, step=mjx.step):
     def env_step(model, dd):
         def sub(x, _):
-            return mjx.step(model, x), None
+            return step(model, x), None
         dd, _ = jax.lax.scan(sub, dd, None, length=SUBSTEPS)
         return dd
 
@@ -68,7 +70,7 @@ def solver_of(m: mujoco.MjModel) -> str:
     return f"{m.opt.iterations},{m.opt.ls_iterations}"
 
 
-def bench(name: str, batch: int, universal: bool, as_env: bool = False) -> tuple[float, float, int]:
+def bench(name: str, batch: int, universal: bool, as_env: bool = False, step=mjx.step) -> tuple[float, float, int]:
     m = nominal_model()
     if as_env:
         m = stepping_model(m, EnvConfig())
@@ -91,7 +93,7 @@ def bench(name: str, batch: int, universal: bool, as_env: bool = False) -> tuple
     keys = jax.random.split(jax.random.PRNGKey(0), batch)
     make = jax.vmap(lambda q, c, k: mjx.make_data(m).replace(qpos=q, ctrl=c + 0.05 * jax.random.normal(k, c.shape)))
     dd = make(qpos, ctrl, keys)
-    rollout = _rollout_fn(model, axes)
+    rollout = _rollout_fn(model, axes, step)
     t0 = time.perf_counter()
     dd, z = rollout(model, dd)
     jax.block_until_ready(z)
@@ -129,7 +131,8 @@ def main() -> None:
     ours_solver = os.environ.get("SOLVER") or solver_of(m)
     print("jax", jax.__version__, "devices", jax.devices(), "mujoco", mujoco.__version__,
           "solver (iterations,ls_iterations)", ours_solver, flush=True)
-    variants = {"universal": (True, False), "nominal": (False, False), "env": (True, True)}
+    variants = {"universal": (True, False), "nominal": (False, False), "env": (True, True, physics.step),
+                "env_loop": (True, True, mjx.step)}
     if os.environ.get("VARIANTS"):
         variants = {k: variants[k] for k in os.environ["VARIANTS"].split(",")}
     ours = {b: {k: bench(f"dogger_{k}", b, *v)[0] for k, v in variants.items()} for b in BATCHES}

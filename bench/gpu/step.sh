@@ -2,18 +2,22 @@
 # slack; logs go into $OUT, which comes back even when a command is killed). Run on the machine as
 #   bash bench/gpu/step.sh STEP        (carry .whl and .anchors; see docs/benchmarks.md)
 # Steps, in the order to run them (one after another on one warm machine for back-to-back figures):
-#   physics    raw MJX env steps/s of ours (env, universal) and of the anchor's connect model  (~190 s)
+#   latency    one selection episode (1000 steps) at B = 20 and 450: ours with the env's step
+#              and with mjx.step's solver loop, then the anchor's mjx_latency.py             (~300 s)
+#   physics    raw MJX env steps/s of ours (env, env_loop, universal) and of the anchor's connect (~250 s)
 #   go1        the Playground Go1 anchor, 50M steps: its steady env steps/s                    (~320 s)
 #   train      our `paper` training for 240 s: compile time and steady env steps/s            (~320 s)
 #   select     1000 task-1 trials: large batches of 450, and the thesis scheme (2 rounds)      (~450 s)
-#   study      the paper study with the shipped policy, 500 s at a time; repeat until it says done
+#   study      the paper study with the shipped policy, 500 s (STUDY_LIMIT) at a time; repeat until done
 set -u
-step=${1:?usage: bash bench/gpu/step.sh physics|go1|train|select|study}
+step=${1:?usage: bash bench/gpu/step.sh latency|physics|go1|train|select|study}
 out=${OUT:-/tmp/out}
 mkdir -p "$out"
 . bench/gpu/setup.sh > "$out/setup.log" 2>&1 || { cat "$out/setup.log"; exit 3; }
 case $step in
-  physics) VARIANTS=env,universal timeout 500 python3 bench/mjx_throughput.py --anchor .anchors/mjx_throughput.py \
+  latency) timeout 540 python3 bench/episode_latency.py codesign/policies/universal --batches 20,450 --steps 1000 \
+             --step unrolled,loop --anchor .anchors/mjx_latency.py > "$out/latency.log" 2>&1 ;;
+  physics) VARIANTS=env,env_loop,universal timeout 540 python3 bench/mjx_throughput.py --anchor .anchors/mjx_throughput.py \
              > "$out/physics.log" 2>&1 ;;
   go1)     timeout 540 python3 .anchors/playground_go1_train.py 50e6 > "$out/go1.log" 2>&1 ;;
   train)   rm -rf runs/gpu_rate
@@ -23,11 +27,12 @@ case $step in
              --large-batch 450 --thesis-rounds 2 --storage journal > "$out/select.log" 2>&1 ;;
   study)   if [ -d runs/paper_study ]; then what="resume runs/paper_study"
            else what="run bench/gpu_paper_study.toml --out runs/paper_study"; fi
-           timeout 560 python3 -m codesign study $what --time-limit 500 -q > "$out/study.log" 2>&1; r=$?
+           limit=${STUDY_LIMIT:-500}   # seconds of study per command; the command needs ~60 more
+           timeout $((limit + 60)) python3 -m codesign study $what --time-limit "$limit" -q > "$out/study.log" 2>&1; r=$?
            # bring the folder back (carry it to the next machine; print files are rebuilt on resume)
            tar czf "$out/paper_study.tgz" --exclude='*.stl' --exclude='*.3mf' --exclude='*.step' runs/paper_study
            (exit $r) ;;
-  *) echo "unknown step $step; allowed: physics, go1, train, select, study"; exit 2 ;;
+  *) echo "unknown step $step; allowed: latency, physics, go1, train, select, study"; exit 2 ;;
 esac
 rc=$?
 grep -v -i -e "warn" -e "failed to import" "$out/$step.log" | tail -25

@@ -21,6 +21,7 @@ from flax import struct
 with contextlib.redirect_stdout(io.StringIO()):  # mjx prints "Failed to import warp" on stdout
     from mujoco import mjx
 
+from codesign.env import physics
 from codesign.env.bank import DesignBank, build_bank
 from codesign.env.config import EnvConfig
 from codesign.env.rewards import REWARDS, Quantities
@@ -165,7 +166,7 @@ class QuadrupedEnv:
         mx = self._mx.tree_replace(model)
         data = self._apply_push(data, step, k_push)
         data = data.replace(ctrl=self.motor_controls(data, info, action, model))
-        data = jax.lax.fori_loop(0, SUBSTEPS, lambda _, d: mjx.step(mx, d), data)
+        data = jax.lax.fori_loop(0, SUBSTEPS, lambda _, d: physics.step(mx, d), data)
 
         q = self._quantities(data, info, action, step)
         done = self._terminated(data, info)
