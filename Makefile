@@ -19,8 +19,12 @@ $(STAMP): pyproject.toml requirements.lock
 demo: install
 	$(VENV)/bin/dogger study run codesign/studies/quick.toml --out runs/demo
 
+# Two pytest-xdist workers (CI has 2 cores; most of the suite's time is single-threaded XLA
+# compilation), whole files per worker so a module's expensive fixture is built once.
+# `make test WORKERS=0` runs in one process.
+WORKERS ?= 2
 test: install
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q $(if $(filter 0,$(WORKERS)),,-n $(WORKERS) --dist loadfile)
 
 clean:
 	rm -rf build runs .pytest_cache

@@ -1,9 +1,13 @@
-"""Suite-wide set-up: one JAX compilation cache for the whole run.
+"""Suite-wide set-up: one JAX compilation cache for the whole run; xdist workers' terminal size.
 
 Many tests compile the same XLA programs (the smoke trainer's step, the evaluation episode) from
 fresh closures, in this process and in the worker processes they start; JAX's persistent cache
 keys on the program, so the second compile of each is a disk read. The cache lives in a temporary
 folder for this run only (removed at the end), so no run sees another's programs.
+
+`make test` runs the suite on two pytest-xdist workers, which start with COLUMNS=80 set; rich
+fixes a console's width from COLUMNS when the console is made (at import), so the CLI tests that
+ask for wide output (`env={"COLUMNS": ...}`) would get 80 there and nowhere else. The workers drop it.
 """
 
 from __future__ import annotations
@@ -17,6 +21,9 @@ _OWN_CACHE: str | None = None
 
 def pytest_configure(config) -> None:
     global _OWN_CACHE
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        os.environ.pop("COLUMNS", None)
+        os.environ.pop("LINES", None)
     if "JAX_COMPILATION_CACHE_DIR" not in os.environ:  # before any test module imports jax
         _OWN_CACHE = tempfile.mkdtemp(prefix="dogger-jax-cache-")
         os.environ["JAX_COMPILATION_CACHE_DIR"] = _OWN_CACHE

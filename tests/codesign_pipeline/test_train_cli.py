@@ -111,18 +111,6 @@ def test_consistency_over_two_seeds(trained, tmp_path):
     assert "seed 0" in text and "seed 1" in text
 
 
-def test_specialised_policy_against_the_universal_one(trained, tmp_path):
-    out = tmp_path / "spec"
-    r = runner.invoke(app, ["specialise", "--policy", str(trained), "--designs", "d2star", "--preset", "smoke",
-                            "--steps", "256", "--out", str(out)])
-    assert r.exit_code == 0, r.output
-    assert "d2star" in r.output and "π_s" in r.output
-    saved = (out / "d2star" / "config.toml").read_text()
-    assert "fixed_design = [ 1.3, 0.7, 1.3, 38.0, 2.0,]" in saved or "fixed_design" in saved
-    r = runner.invoke(app, ["specialise", "--policy", str(trained), "--preset", "nope", "--out", str(out)])
-    assert r.exit_code == 2 and "unknown preset" in r.output
-
-
 def test_bundle_onnx_equals_the_jax_policy(trained, tmp_path):
     """onnxruntime on the bundle's policy.onnx vs the trainer's jitted policy: 1000 random observations."""
     import numpy as np
