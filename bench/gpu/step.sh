@@ -7,7 +7,7 @@
 #   physics    raw MJX env steps/s of ours (env, env_loop, universal) and of the anchor's connect (~250 s)
 #   go1        the Playground Go1 anchor, 50M steps: its steady env steps/s                    (~320 s)
 #   train      our `paper` training for 240 s: compile time and steady env steps/s            (~320 s)
-#   select     1000 task-1 trials: large batches of 450, and the thesis scheme (2 rounds)      (~450 s)
+#   select     1000 task-1 trials: 500 random + 500 TPE; 100 + 2 x 450; the thesis scheme (2 rounds) (~450 s)
 #   study      the paper study with the shipped policy, 500 s (STUDY_LIMIT) at a time; repeat until done
 set -u
 step=${1:?usage: bash bench/gpu/step.sh latency|physics|go1|train|select|study}
@@ -23,8 +23,9 @@ case $step in
   train)   rm -rf runs/gpu_rate
            timeout 540 python3 -m codesign train --preset paper --config bench/gpu_paper.toml --out runs/gpu_rate \
              --time-limit 240 > "$out/train.log" 2>&1 ;;
-  select)  timeout 540 python3 bench/selection_time.py codesign/policies/universal --task task1 --trials 1000 \
-             --large-batch 450 --thesis-rounds 2 --storage journal > "$out/select.log" 2>&1 ;;
+  select)  sel="python3 bench/selection_time.py codesign/policies/universal --task task1 --trials 1000 --storage journal"
+           { timeout 220 $sel --modes large --large-batch 500 --startup 500   # two rounds: 500 random, 500 TPE
+             timeout 320 $sel --large-batch 450 --thesis-rounds 2; } > "$out/select.log" 2>&1 ;;
   study)   if [ -d runs/paper_study ]; then what="resume runs/paper_study"
            else what="run bench/gpu_paper_study.toml --out runs/paper_study"; fi
            limit=${STUDY_LIMIT:-500}   # seconds of study per command; the command needs ~60 more
