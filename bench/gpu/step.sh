@@ -9,6 +9,7 @@
 #   train      our `paper` training for 240 s: compile time and steady env steps/s            (~320 s)
 #   select     1000 task-1 trials: 500 random + 500 TPE; 100 + 2 x 450; the thesis scheme (2 rounds) (~450 s)
 #   study      the paper study with the shipped policy, 500 s (STUDY_LIMIT) at a time; repeat until done
+#              (unpack the returned paper_study.tgz here; carry runs/paper_study and runs/.jax_cache)
 set -u
 step=${1:?usage: bash bench/gpu/step.sh latency|physics|go1|train|select|study}
 out=${OUT:-/tmp/out}
@@ -28,10 +29,12 @@ case $step in
              timeout 320 $sel --large-batch 450 --thesis-rounds 2; } > "$out/select.log" 2>&1 ;;
   study)   if [ -d runs/paper_study ]; then what="resume runs/paper_study"
            else what="run bench/gpu_paper_study.toml --out runs/paper_study"; fi
+           export JAX_COMPILATION_CACHE_DIR=$PWD/runs/.jax_cache   # compiled episodes, carried too
            limit=${STUDY_LIMIT:-500}   # seconds of study per command; the command needs ~60 more
            timeout $((limit + 60)) python3 -m codesign study $what --time-limit "$limit" -q > "$out/study.log" 2>&1; r=$?
            # bring the folder back (carry it to the next machine; print files are rebuilt on resume)
-           tar czf "$out/paper_study.tgz" --exclude='*.stl' --exclude='*.3mf' --exclude='*.step' runs/paper_study
+           tar czf "$out/paper_study.tgz" --exclude='*.stl' --exclude='*.3mf' --exclude='*.step' runs/paper_study \
+             $( [ -d runs/.jax_cache ] && echo runs/.jax_cache )
            (exit $r) ;;
   *) echo "unknown step $step; allowed: latency, physics, go1, train, select, study"; exit 2 ;;
 esac

@@ -44,4 +44,7 @@ _register_all()
 
 
 def main() -> None:
+    from codesign.cli.compile_cache import configure
+
+    configure()  # before any command imports jax
     app()
