@@ -2,8 +2,9 @@
 # slack; logs go into $OUT, which comes back even when a command is killed). Run on the machine as
 #   bash bench/gpu/step.sh STEP        (carry .whl and .anchors; see docs/benchmarks.md)
 # Steps, in the order to run them (one after another on one warm machine for back-to-back figures):
-#   latency    one selection episode (1000 steps) at B = 20 and 450: ours with the env's step
-#              and with mjx.step's solver loop, then the anchor's mjx_latency.py             (~300 s)
+#   latency    one selection episode (1000 steps) at B = 20 and 450: ours with the env's step,
+#              with mjx.step's solver loop, with the substeps unrolled (flat), and with MJX's
+#              line search unrolled too (flat_ls); the anchor: bench/episode_latency.py --anchor (~400 s)
 #   physics    raw MJX env steps/s of ours (env, env_loop, universal) and of the anchor's connect (~250 s)
 #   go1        the Playground Go1 anchor, 50M steps: its steady env steps/s                    (~320 s)
 #   train      our `paper` training for 240 s: compile time and steady env steps/s            (~320 s)
@@ -17,7 +18,7 @@ mkdir -p "$out"
 . bench/gpu/setup.sh > "$out/setup.log" 2>&1 || { cat "$out/setup.log"; exit 3; }
 case $step in
   latency) timeout 540 python3 bench/episode_latency.py codesign/policies/universal --batches 20,450 --steps 1000 \
-             --step unrolled,loop --anchor .anchors/mjx_latency.py > "$out/latency.log" 2>&1 ;;
+             --step unrolled,loop,flat,flat_ls > "$out/latency.log" 2>&1 ;;
   physics) VARIANTS=env,env_loop,universal timeout 540 python3 bench/mjx_throughput.py --anchor .anchors/mjx_throughput.py \
              > "$out/physics.log" 2>&1 ;;
   go1)     timeout 540 python3 .anchors/playground_go1_train.py 50e6 > "$out/go1.log" 2>&1 ;;

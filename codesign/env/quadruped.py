@@ -33,6 +33,9 @@ from robot import observation as obs_lib
 from robot.spring import spring_feedforward
 
 SUBSTEPS = 5  # 5 × 4 ms = 20 ms: the 50 Hz policy
+# How many substeps one trip of the substep loop runs (jax.lax.fori_loop's `unroll`; True: no loop).
+# Read when the step is traced; bench/episode_latency.py's `flat` variants set it.
+SUBSTEP_UNROLL: int | bool = 1
 MODEL_FIELDS_DR = ("geom_friction", "actuator_gainprm", "actuator_biasprm", "dof_damping", "tendon_lengthspring")
 
 
@@ -166,7 +169,7 @@ class QuadrupedEnv:
         mx = self._mx.tree_replace(model)
         data = self._apply_push(data, step, k_push)
         data = data.replace(ctrl=self.motor_controls(data, info, action, model))
-        data = jax.lax.fori_loop(0, SUBSTEPS, lambda _, d: physics.step(mx, d), data)
+        data = jax.lax.fori_loop(0, SUBSTEPS, lambda _, d: physics.step(mx, d), data, unroll=SUBSTEP_UNROLL)
 
         q = self._quantities(data, info, action, step)
         done = self._terminated(data, info)
