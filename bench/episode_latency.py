@@ -5,11 +5,9 @@ this prints ms per control step for each B, so the cost of a 6000-step task-1 ro
 With `--anchor PATH` the anchor's `mjx_latency.py` (its bench robot, a policy-sized MLP) runs after
 ours in a subprocess at the same B and steps: the same card, one command. Each variant runs in its
 own subprocess, back to back: `--flags A;B;...` XLA_FLAGS variants (`default` = none; XLA reads
-them when jax loads) and `--step unrolled,loop,flat,flat_ls` the env's physics step
-(`codesign.env.physics.step`, or `mjx.step` with its solver while loop; `flat`: the env's step with
-its 5 substeps unrolled, no substep loop; `flat_ls`: that, and MJX's 4-trip line-search scan unrolled
-too, by swapping its private scan helper, so a control step has no loop left). The variants should
-agree in CoT to float noise.
+them when jax loads) and `--step unrolled,loop,flat,flat_ls` the env's physics step (see
+bench/step_variants.py: as shipped, mjx.step's solver loop, substeps unrolled, line search unrolled
+too). The variants should agree in CoT to float noise.
 
 Run: python bench/episode_latency.py RUN_DIR [--task task1] [--batches 20,450] [--steps 1500]
                                      [--anchor .anchors/mjx_latency.py] [--flags 'default;--xla_...']
@@ -27,39 +25,13 @@ import time
 from pathlib import Path
 
 
-def _unroll_line_search() -> None:
-    """Make MJX's line search (a fixed-length scan of `lax.cond`s) an unrolled one: same trips."""
-    import jax
-    from mujoco.mjx._src import solver
-
-    def scan_unrolled(cond_fun, body_fun, init_val, max_iter):
-        def trip(carry, _):
-            val, going = carry
-            stepped = lambda v: (lambda nv: (nv, cond_fun(nv)))(body_fun(v))  # noqa: E731
-            return jax.lax.cond(going, stepped, lambda v: (v, False), val), None
-
-        (val, _), _ = jax.lax.scan(trip, (init_val, cond_fun(init_val)), None, length=max_iter, unroll=True)
-        return val
-
-    solver._while_loop_scan = scan_unrolled
-
-
 def time_ours(policy: str, task_name: str, batches: list[int], steps: int, step_fn: str) -> None:
     import jax
     import numpy as np
-    from mujoco import mjx
-
-    from codesign.env import physics
+    import step_variants
     from codesign.selection.mjx_evaluator import MjxEvaluator
 
-    if step_fn == "loop":  # the env's physics step as it was: mjx.step, Newton iterations in a while loop
-        physics.step = mjx.step
-    if step_fn.startswith("flat"):
-        from codesign.env import quadruped
-
-        quadruped.SUBSTEP_UNROLL = True
-    if step_fn == "flat_ls":
-        _unroll_line_search()
+    step_variants.apply(step_fn)
     from codesign.task import load_task
     from codesign.selection.space import WHEEL_INDEX
     from geometry.design import BOX_HIGH, BOX_LOW, snap_wheel_diameter
@@ -93,8 +65,8 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=1500)
     parser.add_argument("--anchor", default=None)
     parser.add_argument("--flags", default="default", help="';'-separated XLA_FLAGS variants, 'default' for none")
-    parser.add_argument("--step", default="unrolled", help="the env's physics step: unrolled (codesign.env."
-                        "physics.step), loop (mjx.step), or a comma list of both")
+    parser.add_argument("--step", default="unrolled", help="the env's physics step: a comma list of "
+                        "unrolled (as shipped), loop, flat, flat_ls (bench/step_variants.py)")
     parser.add_argument("--in-process", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.in_process:

@@ -8,6 +8,7 @@ K TPE rounds and its 1000-trial time is extrapolated from the mean round time (p
 
 Run: python bench/selection_time.py RUN_DIR [--task task1] [--trials 1000] [--large-batch 100]
                                     [--thesis-rounds K] [--modes large,thesis] [--storage sqlite|journal]
+                                    [--step unrolled|loop|flat|flat_ls]
 
 The sampler and the storage cost real time (Tab. IX's TPE: multivariate, group, 192 EI candidates,
 constant liar): with an instant objective (RUN_DIR `analytic:bowl`), 1000 trials at batches of 450 take 35 s
@@ -61,11 +62,15 @@ def main() -> None:
     parser.add_argument("--storage", choices=("sqlite", "journal"), default="sqlite",
                         help="the study's storage: a SQLite file (the default of dogger select) or an Optuna "
                              "journal file (on this 2-core CPU: 17 s less for 1000 trials at batches of 450)")
+    parser.add_argument("--step", default="unrolled", help="the env's physics-step variant (bench/step_variants.py)")
     args = parser.parse_args()
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     import jax
+    import step_variants
 
-    print("device", jax.devices()[0], "task", args.task, "trials", args.trials, flush=True)
+    step_variants.apply(args.step)
+
+    print("device", jax.devices()[0], "task", args.task, "trials", args.trials, "step", args.step, flush=True)
     summary = []
     with tempfile.TemporaryDirectory() as tmp:
         modes = [m for mode in args.modes.split(",")

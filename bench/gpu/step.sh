@@ -25,7 +25,8 @@ case $step in
   train)   rm -rf runs/gpu_rate
            timeout 540 python3 -m codesign train --preset paper --config bench/gpu_paper.toml --out runs/gpu_rate \
              --time-limit 240 > "$out/train.log" 2>&1 ;;
-  select)  sel="python3 bench/selection_time.py codesign/policies/universal --task task1 --trials 1000 --storage journal"
+  select)  sel="python3 bench/selection_time.py codesign/policies/universal --task task1 --trials 1000 --storage journal
+                --step ${STEP:-unrolled}"   # STEP: the env step variant (bench/step_variants.py)
            { timeout 220 $sel --modes large --large-batch 500 --startup 500   # two rounds: 500 random, 500 TPE
              timeout 320 $sel --large-batch 450 --thesis-rounds 2; } > "$out/select.log" 2>&1 ;;
   study)   if [ -d runs/paper_study ]; then what="resume runs/paper_study"
