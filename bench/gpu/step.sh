@@ -3,12 +3,12 @@
 #   bash bench/gpu/step.sh STEP        (carry .whl and .anchors; see docs/benchmarks.md)
 # Steps, in the order to run them (one after another on one warm machine for back-to-back figures):
 #   latency    one selection episode (1000 steps) at B = 20 and 450: ours with the env's step,
-#              with mjx.step's solver loop, with the substeps unrolled (flat), and with MJX's
-#              line search unrolled too (flat_ls); the anchor: bench/episode_latency.py --anchor (~400 s)
+#              with mjx.step's solver loop, then the anchor's mjx_latency.py                 (~300 s)
 #   physics    raw MJX env steps/s of ours (env, env_loop, universal) and of the anchor's connect (~250 s)
 #   go1        the Playground Go1 anchor, 50M steps: its steady env steps/s                    (~320 s)
 #   train      our `paper` training for 240 s: compile time and steady env steps/s            (~320 s)
-#   select     1000 task-1 trials: 500 random + 500 TPE; 100 + 2 x 450; the thesis scheme (2 rounds) (~450 s)
+#   select     1000 task-1 trials: 500 random + 500 TPE; 100 + 2 x 450; the thesis scheme (2 rounds);
+#              500 + 500 again with the compiled programs cached                          (~480 s)
 #   study      the paper study with the shipped policy, 500 s (STUDY_LIMIT) at a time; repeat until done
 #              (unpack the returned paper_study.tgz here; carry runs/paper_study and runs/.jax_cache)
 set -u
@@ -18,7 +18,7 @@ mkdir -p "$out"
 . bench/gpu/setup.sh > "$out/setup.log" 2>&1 || { cat "$out/setup.log"; exit 3; }
 case $step in
   latency) timeout 540 python3 bench/episode_latency.py codesign/policies/universal --batches 20,450 --steps 1000 \
-             --step unrolled,loop,flat,flat_ls > "$out/latency.log" 2>&1 ;;
+             --step unrolled,loop --anchor .anchors/mjx_latency.py > "$out/latency.log" 2>&1 ;;   # flat, flat_ls: +50-80 s each
   physics) VARIANTS=env,env_loop,universal timeout 540 python3 bench/mjx_throughput.py --anchor .anchors/mjx_throughput.py \
              > "$out/physics.log" 2>&1 ;;
   go1)     timeout 540 python3 .anchors/playground_go1_train.py 50e6 > "$out/go1.log" 2>&1 ;;
@@ -27,8 +27,13 @@ case $step in
              --time-limit 240 > "$out/train.log" 2>&1 ;;
   select)  sel="python3 bench/selection_time.py codesign/policies/universal --task task1 --trials 1000 --storage journal
                 --step ${STEP:-unrolled}"   # STEP: the env step variant (bench/step_variants.py)
+           # a fresh compilation cache: the first two studies compile cold (and fill it); the third
+           # repeats the first as a second `dogger select` would run it, its programs cached
+           export JAX_COMPILATION_CACHE_DIR=/tmp/select_jax_cache; rm -rf "$JAX_COMPILATION_CACHE_DIR"
            { timeout 220 $sel --modes large --large-batch 500 --startup 500   # two rounds: 500 random, 500 TPE
-             timeout 320 $sel --large-batch 450 --thesis-rounds 2; } > "$out/select.log" 2>&1 ;;
+             timeout 320 $sel --large-batch 450 --thesis-rounds 2
+             echo "again, compiled programs from the cache:"
+             timeout 160 $sel --modes large --large-batch 500 --startup 500; } > "$out/select.log" 2>&1 ;;
   study)   if [ -d runs/paper_study ]; then what="resume runs/paper_study"
            else what="run bench/gpu_paper_study.toml --out runs/paper_study"; fi
            export JAX_COMPILATION_CACHE_DIR=$PWD/runs/.jax_cache   # compiled episodes, carried too
