@@ -34,7 +34,7 @@ from robot.spring import spring_feedforward
 
 SUBSTEPS = 5  # 5 × 4 ms = 20 ms: the 50 Hz policy
 # How many substeps one trip of the substep loop runs (jax.lax.fori_loop's `unroll`; True: no loop).
-# Read when the step is traced; bench/episode_latency.py's `flat` variants set it.
+# Read when the step is traced; only the benchmarks' `flat` variants set it (bench/step_variants.py).
 SUBSTEP_UNROLL: int | bool = 1
 MODEL_FIELDS_DR = ("geom_friction", "actuator_gainprm", "actuator_biasprm", "dof_damping", "tendon_lengthspring")
 
