@@ -3,7 +3,8 @@
 Accepted URLs:
   * `sqlite:///relative/study.db`, `sqlite:////absolute/study.db` — the default; one process, or a
     few on one machine (SQLite has no row locks: busy waits up to 60 s, then retries).
-  * `postgresql+psycopg2://user:pass@host:5432/db` (any SQLAlchemy RDB URL: postgresql, mysql) —
+  * `postgresql://user:pass@host:5432/db` (the pinned psycopg2 driver; any SQLAlchemy RDB URL:
+    postgresql+DRIVER, mysql) —
     workers on several machines. Heartbeats are on: a trial whose worker stops beating for
     `grace_period` seconds is failed by the next worker that looks.
   * `journal:///absolute/study.log`, `journal://relative/study.log` — Optuna's JournalStorage on a
@@ -238,4 +239,14 @@ def open_storage(
         return _open_journal(url)
     if scheme == "memory":
         return StorageHandle(InMemoryStorage(), "memory://", "memory", None)
-    return _open_rdb(url, scheme, heartbeat_interval, grace_period, stale_callback)
+    return _open_rdb(_with_shipped_driver(url), scheme, heartbeat_interval, grace_period, stale_callback)
+
+
+def _with_shipped_driver(url: str) -> str:
+    """`postgresql://...` (no driver named) with the driver this package pins, psycopg2.
+
+    SQLAlchemy 2.1 made psycopg 3 the default PostgreSQL driver, which is not installed here, so
+    the bare URL would fail with "Failed to import DB access module" before connecting.
+    """
+    head, sep, rest = url.partition("://")
+    return f"postgresql+psycopg2://{rest}" if sep and head.lower() == "postgresql" else url

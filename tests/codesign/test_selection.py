@@ -439,6 +439,9 @@ def test_worker_identity_liveness():
             "postgresql+psycopg2://user:hunter2@127.0.0.1:1/db",
             r"cannot open storage .*user:\*\*\*@127\.0\.0\.1",
         ),
+        # no driver named: the shipped psycopg2 tries to connect (SQLAlchemy's own default,
+        # psycopg 3, is not installed and would fail on import)
+        ("postgresql://user:hunter2@127.0.0.1:1/db", r"OperationalError.*127\.0\.0\.1.*refused"),
     ],
 )
 def test_bad_storage_urls_are_refused(url, match):
