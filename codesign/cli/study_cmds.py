@@ -14,6 +14,8 @@ UNTIL_HELP = "stop after this stage: policy, select, evaluate, export, bundle or
 TIME_LIMIT_HELP = ("wall seconds for this run; then stop at the next training checkpoint, selection round "
                    "or stage, keep the work and exit 3 (resume continues)")
 TIME_LIMIT_EXIT = 3
+PARALLEL_HELP = ("select every task at once, each in its own process: on a GPU a selection round is "
+                 "latency-bound, so the tasks' rounds overlap on one card (same results as without)")
 
 
 def _time_limit(seconds: Optional[float]) -> Optional[float]:
@@ -94,6 +96,7 @@ def run_command(
                     typer.Option("--redo", help="stages to run again, comma-separated")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="stage lines only, no progress")] = False,
     time_limit: Annotated[Optional[float], typer.Option("--time-limit", help=TIME_LIMIT_HELP)] = None,
+    parallel_tasks: Annotated[bool, typer.Option("--parallel-tasks", help=PARALLEL_HELP)] = False,
 ) -> None:
     """Run a co-design study: train (or reuse) the policy, select a design per task, compare, export
     print files and the model, bundle the policy, write the report. Rerun to continue it."""
@@ -106,7 +109,8 @@ def run_command(
         folder = out or Path("runs") / spec.name
         try:
             result = run_study(spec, folder, say=_say(quiet), until=until_stage,
-                               redo=_stage_list(redo, "--redo"), time_limit_s=_time_limit(time_limit))
+                               redo=_stage_list(redo, "--redo"), time_limit_s=_time_limit(time_limit),
+                               parallel_tasks=parallel_tasks)
         except KeyboardInterrupt:
             fail(f"interrupted; `dogger study resume {folder}` continues where it stopped", 130)
     _summary(result)
@@ -120,6 +124,7 @@ def resume_command(
                     typer.Option("--redo", help="stages to run again, comma-separated")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="stage lines only, no progress")] = False,
     time_limit: Annotated[Optional[float], typer.Option("--time-limit", help=TIME_LIMIT_HELP)] = None,
+    parallel_tasks: Annotated[bool, typer.Option("--parallel-tasks", help=PARALLEL_HELP)] = False,
 ) -> None:
     """Continue a study where it stopped (from the folder's own study.toml)."""
     with refusals():
@@ -129,7 +134,8 @@ def resume_command(
         quiet_mjx_import()
         try:
             result = resume_study(folder, say=_say(quiet), until=until_stage,
-                                  redo=_stage_list(redo, "--redo"), time_limit_s=_time_limit(time_limit))
+                                  redo=_stage_list(redo, "--redo"), time_limit_s=_time_limit(time_limit),
+                                  parallel_tasks=parallel_tasks)
         except KeyboardInterrupt:
             fail(f"interrupted; `dogger study resume {folder}` continues where it stopped", 130)
     _summary(result)

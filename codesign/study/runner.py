@@ -9,7 +9,8 @@
 
 A stage works in DIR/.partial/<stage>/ and is renamed into place when complete, then recorded in
 DIR/stages.json (see `state`). The select stage keeps its partial folder across an interruption
-(its Optuna storages: finished trials are not evaluated again); the policy stage resumes training
+(its Optuna storages: finished trials are not evaluated again; with `parallel_tasks` each task's
+selection runs in its own process, see `selecting`); the policy stage resumes training
 from its last checkpoint; the other stages start over.
 """
 
@@ -17,7 +18,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import logging
 import math
 import time
 from collections.abc import Callable
@@ -27,9 +27,8 @@ from typing import Any
 import numpy as np
 
 from codesign.study import state
+from codesign.study.selecting import TimeLimitReached
 from codesign.study.spec import POLICY_PACKAGED, StudyError, StudySpec, load_study, packaged_policy_dir
-
-log = logging.getLogger(__name__)
 
 STAGE_NAMES = ("policy", "select", "evaluate", "export", "bundle", "report")
 UPSTREAM: dict[str, list[str]] = {
@@ -72,16 +71,13 @@ class StudyResult:
         return self.root / "report" / "index.html"
 
 
-class TimeLimitReached(Exception):
-    """Raised inside a stage that stopped at the study's time limit with its work kept for resume."""
-
-
 class Context:
     """What the stages share: the spec, the folder, the loaded tasks, hooks and messages."""
 
     def __init__(self, spec: StudySpec, folder: state.StudyFolder, say: Say, hook: Hook | None,
-                 deadline: float | None = None) -> None:
+                 deadline: float | None = None, parallel_tasks: bool = False) -> None:
         self.spec, self.folder, self.root = spec, folder, folder.root
+        self.parallel_tasks = parallel_tasks  # the select stage runs each task in its own process
         self.tasks = spec.load_tasks()
         self.say = say
         self._hook = hook
@@ -180,67 +176,14 @@ def _finite(x: Any) -> Any:
 
 
 def stage_select(ctx: Context, work: Path) -> dict[str, Any]:
-    import optuna
+    from codesign.study import selecting
 
-    from codesign.selection import BatchPlan, SamplerConfig, open_storage, select, workers
-
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
-    spec = ctx.spec
-    out: dict[str, Any] = {}
-    for task in ctx.tasks:
-        db = (work / f"{task.name}.db").resolve()
-        handle = open_storage(f"sqlite:///{db}", stale_callback=workers.retry_callback(1))
-
-        def progress(p, task=task) -> None:
-            best = f"{p.best_value:.2f} J/m (#{p.best_trial})" if p.best_trial is not None else "—"
-            ctx.say(f"  select {task.name}: {p.n_complete}/{p.budget} trials, best CoT {best}")
-            ctx.hook("select", task=task.name, n_complete=p.n_complete)
-
-        try:
-            result = select(ctx.evaluator(task), task, budget=spec.trials, storage=handle,
-                            study_name=task.name, seed=spec.seed,
-                            plan=BatchPlan(batch_size=spec.batch, startup_batch=spec.batch),
-                            sampler=SamplerConfig(n_startup_trials=spec.startup_trials),
-                            policy=ctx.policy_tag(), progress=progress, stop_after_s=ctx.time_left())
-            study = optuna.load_study(study_name=task.name, storage=handle.storage)
-            trials = [{"number": t.number, "state": t.state.name, "value": _finite(t.value),
-                       "params": {k: float(v) for k, v in t.params.items()},
-                       "design": t.user_attrs.get("design"), "failed": t.user_attrs.get("failed") or False,
-                       "cot": (t.user_attrs.get("eval") or {}).get("cot")}
-                      for t in study.trials]
-        finally:
-            _close_sqlite(handle, db)
-        if result.n_complete < spec.trials:
-            raise TimeLimitReached(f"{task.name}: {result.n_complete}/{spec.trials} trials kept")
-        summary = {
-            "task": task.name, "task_digest": task.digest(), "seed": spec.seed, "storage": f"{task.name}.db",
-            "study_name": task.name, "n_complete": result.n_complete, "best_trial": result.best_trial,
-            "best_value": result.best_value, "best_design": result.best_design.as_vector().tolist(),
-            "best_params": result.best_params, "best_is_penalty": result.best_is_penalty,
-            "n_failed_designs": result.n_failed_designs, "penalty": task.penalty, "trials": trials,
-        }
-        state.write_json(work / f"{task.name}.json", summary)
-        out[task.name] = {"best_value": result.best_value, "best_design": summary["best_design"]}
-    return out
-
-
-def _close_sqlite(handle, db: Path) -> None:
-    """Close the storage's connections and fold SQLite's write-ahead log into the database file, so
-    DIR/select/<task>.db is one self-contained file (copyable, openable read-only)."""
-    import sqlite3
-
-    engine = getattr(handle.storage, "engine", None)
-    if engine is not None:
-        engine.dispose()
-    try:
-        con = sqlite3.connect(db)
-        try:
-            con.execute("PRAGMA wal_checkpoint(TRUNCATE)")
-            con.execute("PRAGMA journal_mode=DELETE")
-        finally:
-            con.close()
-    except sqlite3.Error as exc:  # another process still has it open: it stays in WAL mode
-        log.warning("%s: could not leave WAL mode (%s)", db, exc)
+    if ctx.parallel_tasks and len(ctx.tasks) > 1:
+        summaries = selecting.select_in_processes(ctx, work)
+    else:
+        summaries = {task.name: selecting.select_task(ctx, task, work) for task in ctx.tasks}
+    return {name: {"best_value": s["best_value"], "best_design": s["best_design"]}
+            for name, s in summaries.items()}
 
 
 def stage_evaluate(ctx: Context, work: Path) -> dict[str, Any]:
@@ -349,7 +292,7 @@ def _task_files(spec: StudySpec) -> tuple[list[str], dict[str, str]]:
 
 def run_study(spec: StudySpec, out: str | Path, *, say: Say = print, hook: Hook | None = None,
               until: str | None = None, redo: tuple[str, ...] = (),
-              time_limit_s: float | None = None) -> StudyResult:
+              time_limit_s: float | None = None, parallel_tasks: bool = False) -> StudyResult:
     """Run (or continue) the study `spec` in the folder `out`.
 
     Args:
@@ -362,6 +305,8 @@ def run_study(spec: StudySpec, out: str | Path, *, say: Say = print, hook: Hook 
       time_limit_s: wall seconds for this call. Past them the study stops at the next safe point
         (a training iteration, a selection round, or before the next stage; the first stage to run
         always makes some progress) and `StudyResult.stopped_in` names the stage; rerunning continues.
+      parallel_tasks: run each task's selection in its own process, all at once (`selecting`; for a
+        GPU, where a round is latency-bound). The outputs are the same as without.
 
     Raises:
       StudyError: the folder holds another study, version or robot spec; or it is in use.
@@ -376,7 +321,7 @@ def run_study(spec: StudySpec, out: str | Path, *, say: Say = print, hook: Hook 
             refs, files = _task_files(spec)
             folder.create(spec.to_toml(refs), files)
         deadline = None if time_limit_s is None else time.monotonic() + time_limit_s
-        ctx = Context(spec, folder, say, hook, deadline)
+        ctx = Context(spec, folder, say, hook, deadline, parallel_tasks)
         outcomes: list[StageOutcome] = []
         last = STAGE_NAMES.index(until) if until else len(STAGE_NAMES) - 1
         for i, name in enumerate(STAGE_NAMES[: last + 1]):

@@ -285,3 +285,129 @@ def test_the_report_loads_in_headless_chromium(smoke_study, tmp_path):
                            timeout=180)
     assert r.returncode == 0, r.stderr[-2000:]
     assert_png(shot)
+
+
+def _two_task_spec(tmp_path: Path, policy: Path) -> Path:
+    spec_file = tmp_path / "two.toml"
+    spec_file.write_text(
+        "[study]\nname = \"two\"\npreset = \"smoke\"\n"
+        f"policy = \"{policy}\"\n"
+        "seed = 0\ntasks = [\"task1\", \"task2\"]\ntrials = 8\nbatch = 4\nstartup_trials = 4\n"
+        "episode_steps = 50\n")
+    return spec_file
+
+
+def test_tasks_selected_in_parallel_processes_match_the_sequential_stage(smoke_study, tmp_path):
+    """--parallel-tasks: each task's selection in its own process, stopped at the time limit after
+    one round each and resumed, gives the sequential stage's trials and choices exactly."""
+    spec = load_study(_two_task_spec(tmp_path, smoke_study["dir"] / "policy"))
+    whole = run_study(spec, tmp_path / "seq", say=lambda _: None, until="select")
+    assert [o.status for o in whole.outcomes] == ["ran", "ran"]
+
+    folder = tmp_path / "par"
+    run_study(spec, folder, say=lambda _: None, until="policy")
+    lines: list[str] = []
+    first = run_study(spec, folder, say=lines.append, until="select", time_limit_s=1e-3, parallel_tasks=True)
+    assert first.stopped_in == "select", lines
+    assert "  select: 2 tasks in 2 processes side by side" in lines
+    for task in ("task1", "task2"):  # each process kept its first round, and only that
+        assert any(f"select {task}: 4/8 trials" in line for line in lines), lines
+        assert not any(f"select {task}: 8/8" in line for line in lines), lines
+        assert (folder / ".partial" / "select" / f"{task}.db").is_file()
+    assert "task1: 4/8 trials kept" in first.outcomes[-1].reason
+    assert "task2: 4/8 trials kept" in first.outcomes[-1].reason
+
+    r = runner.invoke(app, ["study", "resume", str(folder), "--until", "select", "--parallel-tasks"])
+    assert r.exit_code == 0, r.output
+    assert "select task1: 8/8 trials" in r.output and "select task2: 8/8 trials" in r.output
+    for task in ("task1", "task2"):
+        a = json.loads((tmp_path / "seq" / "select" / f"{task}.json").read_text())
+        b = json.loads((folder / "select" / f"{task}.json").read_text())
+        assert b["n_complete"] == 8 and len(b["trials"]) == 8
+        assert a == b, task
+    seq_record = json.loads((tmp_path / "seq" / "stages.json").read_text())["stages"]["select"]
+    par_record = json.loads((folder / "stages.json").read_text())["stages"]["select"]
+    assert seq_record["digest"] == par_record["digest"]
+
+
+def test_a_failing_task_process_is_reported_with_its_task_and_last_lines(tmp_path):
+    """A task's process that dies (here: its study folder has no study.toml) fails the stage with the
+    task's name and the error, not a hang or a silent empty result."""
+    from codesign.study import selecting
+    from codesign.task import load_task
+
+    class Ctx:
+        root = tmp_path / "not-a-study"
+        tasks = [load_task("task1"), load_task("task2")]
+        said: list[str] = []
+
+        def say(self, line):
+            self.said.append(line)
+
+        def time_left(self):
+            return None
+
+    Ctx.root.mkdir()
+    with pytest.raises(RuntimeError) as err:
+        selecting.select_in_processes(Ctx(), tmp_path)
+    message = str(err.value)
+    assert "the selection of task1 failed (exit 1)" in message
+    assert "study.toml" in message
+    assert not list(tmp_path.glob("*.json"))
+
+
+def test_a_task_process_refuses_a_task_its_study_does_not_have(tmp_path, capsys):
+    spec_file = tmp_path / "one.toml"
+    spec_file.write_text('[study]\nname = "one"\npreset = "quick"\npolicy = "packaged"\nseed = 0\n'
+                         'tasks = ["task1"]\ntrials = 4\nbatch = 4\nstartup_trials = 4\n')
+    folder = tmp_path / "one"
+    run_study(load_study(spec_file), folder, say=lambda _: None, until="policy")
+    from codesign.study import selecting
+
+    assert selecting._worker_main([str(folder), str(tmp_path), "task2"]) == selecting.EXIT_USAGE
+    assert "'task2' is not a task of the study" in capsys.readouterr().out
+    assert not list(tmp_path.glob("*.db"))
+
+
+def _task_processes(folder: Path) -> list[int]:
+    pids = []
+    for cmdline in Path("/proc").glob("[0-9]*/cmdline"):
+        try:
+            argv = cmdline.read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if b"codesign.study.selecting" in argv and str(folder).encode() in argv:
+            pids.append(int(cmdline.parent.name))
+    return pids
+
+
+@pytest.mark.skipif(not Path("/proc/self/cmdline").is_file(), reason="reads the process table from /proc")
+def test_killing_the_study_process_stops_its_task_processes(tmp_path):
+    """SIGKILL to `dogger study resume --parallel-tasks` (a GPU job's wall-time limit): its task
+    processes go too, nothing is left writing the storages, and the folder can be resumed."""
+    import os
+    import signal
+    import sys
+
+    spec_file = tmp_path / "two.toml"
+    spec_file.write_text('[study]\nname = "two"\npreset = "quick"\npolicy = "packaged"\nseed = 0\n'
+                         'tasks = ["task1", "task2"]\ntrials = 4\nbatch = 4\nstartup_trials = 4\n'
+                         'episode_steps = 400\n')
+    folder = tmp_path / "two"
+    run_study(load_study(spec_file), folder, say=lambda _: None, until="policy")
+    study = subprocess.Popen([sys.executable, "-m", "codesign", "study", "resume", str(folder),
+                              "--parallel-tasks"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    started = set()
+    for line in study.stderr:  # both processes are in their first round (compiling, then stepping)
+        started |= {t for t in ("task1", "task2") if f"select {t}: 0/4 trials" in line}
+        if len(started) == 2:
+            break
+    assert len(_task_processes(folder)) == 2
+    os.kill(study.pid, signal.SIGKILL)
+    study.wait()
+    deadline = time.monotonic() + 3  # well before either would print again (a broken pipe kills too)
+    while _task_processes(folder) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert _task_processes(folder) == []
+    r = runner.invoke(app, ["study", "resume", str(folder), "--until", "policy"])  # the lock is free
+    assert r.exit_code == 0 and "policy: skipped" in r.output, r.output

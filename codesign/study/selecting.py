@@ -1,0 +1,235 @@
+"""The select stage's work: one task's selection, in this process or each task in its own process.
+
+`select_task` runs one task's TPE selection into WORK/<task>.db (resumable: finished trials are
+kept) and, once the budget is met, writes WORK/<task>.json.
+
+`select_in_processes` runs `select_task` for every task at once, one Python process per task
+(`python -m codesign.study.selecting ROOT WORK TASK --time-limit S --parent-pid P`). On a GPU a
+round of the thesis scheme (20 designs) is latency-bound, not throughput-bound (docs/benchmarks.md:
+20 designs step in 3.7 ms, 450 in 4.8 ms), so the tasks' rounds can overlap on one card instead of
+queueing. Each task keeps its own storage, seed and compiled episode, so the outputs are those of
+the sequential stage (tests/study/test_study_pipeline.py). The processes allocate GPU memory as they
+need it (XLA_PYTHON_CLIENT_PREALLOCATE=false unless the user set how JAX allocates), send their
+progress lines to the study process, die with it, and stop at the study's time limit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+from codesign.study import state
+
+EXIT_DONE, EXIT_FAILED, EXIT_USAGE, EXIT_STOPPED = 0, 1, 2, 3
+STOPPED_PREFIX = "stopped: "  # a worker's last line when it stopped at the time limit
+
+
+class TimeLimitReached(Exception):
+    """Raised inside a stage that stopped at the study's time limit with its work kept for resume."""
+
+
+def _finite(x: Any) -> Any:
+    return float(x) if isinstance(x, (int, float)) and math.isfinite(x) else None
+
+
+def select_task(ctx, task, work: Path) -> dict[str, Any]:
+    """One task's selection into `work`; its summary (also written to WORK/<task>.json).
+
+    Raises TimeLimitReached when the study's time limit stopped it short of the budget."""
+    import optuna
+
+    from codesign.selection import BatchPlan, SamplerConfig, open_storage, select, workers
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    spec = ctx.spec
+    db = (work / f"{task.name}.db").resolve()
+    handle = open_storage(f"sqlite:///{db}", stale_callback=workers.retry_callback(1))
+
+    def progress(p) -> None:
+        best = f"{p.best_value:.2f} J/m (#{p.best_trial})" if p.best_trial is not None else "—"
+        ctx.say(f"  select {task.name}: {p.n_complete}/{p.budget} trials, best CoT {best}")
+        ctx.hook("select", task=task.name, n_complete=p.n_complete)
+
+    try:
+        result = select(ctx.evaluator(task), task, budget=spec.trials, storage=handle,
+                        study_name=task.name, seed=spec.seed,
+                        plan=BatchPlan(batch_size=spec.batch, startup_batch=spec.batch),
+                        sampler=SamplerConfig(n_startup_trials=spec.startup_trials),
+                        policy=ctx.policy_tag(), progress=progress, stop_after_s=ctx.time_left())
+        study = optuna.load_study(study_name=task.name, storage=handle.storage)
+        trials = [{"number": t.number, "state": t.state.name, "value": _finite(t.value),
+                   "params": {k: float(v) for k, v in t.params.items()},
+                   "design": t.user_attrs.get("design"), "failed": t.user_attrs.get("failed") or False,
+                   "cot": (t.user_attrs.get("eval") or {}).get("cot")}
+                  for t in study.trials]
+    finally:
+        _close_sqlite(handle, db)
+    if result.n_complete < spec.trials:
+        raise TimeLimitReached(f"{task.name}: {result.n_complete}/{spec.trials} trials kept")
+    summary = {
+        "task": task.name, "task_digest": task.digest(), "seed": spec.seed, "storage": f"{task.name}.db",
+        "study_name": task.name, "n_complete": result.n_complete, "best_trial": result.best_trial,
+        "best_value": result.best_value, "best_design": result.best_design.as_vector().tolist(),
+        "best_params": result.best_params, "best_is_penalty": result.best_is_penalty,
+        "n_failed_designs": result.n_failed_designs, "penalty": task.penalty, "trials": trials,
+    }
+    state.write_json(work / f"{task.name}.json", summary)
+    return summary
+
+
+def _close_sqlite(handle, db: Path) -> None:
+    """Close the storage's connections and fold SQLite's write-ahead log into the database file, so
+    DIR/select/<task>.db is one self-contained file (copyable, openable read-only)."""
+    import logging
+    import sqlite3
+
+    engine = getattr(handle.storage, "engine", None)
+    if engine is not None:
+        engine.dispose()
+    try:
+        con = sqlite3.connect(db)
+        try:
+            con.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+            con.execute("PRAGMA journal_mode=DELETE")
+        finally:
+            con.close()
+    except sqlite3.Error as exc:  # another process still has it open: it stays in WAL mode
+        logging.getLogger(__name__).warning("%s: could not leave WAL mode (%s)", db, exc)
+
+
+# ----- one process per task ------------------------------------------------------------------
+
+
+def worker_env(n_workers: int, environ: dict[str, str] | None = None) -> dict[str, str]:
+    """The environment of a task's process: JAX allocates GPU memory on demand (n processes share
+    one card) unless the user chose how it allocates."""
+    env = dict(os.environ if environ is None else environ)
+    if n_workers > 1 and not any(k in env for k in ("XLA_PYTHON_CLIENT_PREALLOCATE",
+                                                    "XLA_PYTHON_CLIENT_MEM_FRACTION",
+                                                    "XLA_PYTHON_CLIENT_ALLOCATOR")):
+        env["XLA_PYTHON_CLIENT_PREALLOCATE"] = "false"
+    return env
+
+
+def _die_with(parent_pid: int) -> bool:
+    """Linux: this worker gets SIGTERM when the study process dies, even by SIGKILL. False when the
+    study process is already gone. (Set in the worker, not between fork and exec: JAX's threads
+    make anything but exec unsafe there.)"""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):  # not Linux: the worker outlives a killed study
+        pass
+    return os.getppid() == parent_pid
+
+
+def _forward(proc: subprocess.Popen, say, lock: threading.Lock, tail: list[str]) -> None:
+    for line in proc.stdout:
+        line = line.rstrip("\n")
+        tail.append(line)
+        del tail[:-20]
+        with lock:
+            say(line)
+
+
+def select_in_processes(ctx, work: Path) -> dict[str, dict[str, Any]]:
+    """Every task's `select_task` in its own process at once; {task: summary}.
+
+    Raises TimeLimitReached when any stopped at the time limit (the others' work is kept too) and
+    RuntimeError naming the task and its last lines when one failed."""
+    left = ctx.time_left()
+    n = len(ctx.tasks)
+    lock = threading.Lock()
+    procs: dict[str, tuple[subprocess.Popen, threading.Thread, list[str]]] = {}
+    ctx.say(f"  select: {n} tasks in {n} processes side by side")
+    try:
+        for task in ctx.tasks:
+            cmd = [sys.executable, "-m", "codesign.study.selecting", str(ctx.root), str(work), task.name,
+                   "--parent-pid", str(os.getpid())]
+            if left is not None:
+                cmd += ["--time-limit", repr(max(left, 1e-3))]
+            proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                    env=worker_env(n))
+            tail: list[str] = []
+            thread = threading.Thread(target=_forward, args=(proc, ctx.say, lock, tail), daemon=True)
+            thread.start()
+            procs[task.name] = (proc, thread, tail)
+        codes = {}
+        for name, (proc, thread, _) in procs.items():
+            codes[name] = proc.wait()
+            thread.join()
+    finally:
+        for proc, _, _ in procs.values():
+            if proc.poll() is None:  # interrupted or failed to start the rest: stop the others
+                proc.send_signal(signal.SIGINT)
+        for proc, _, _ in procs.values():
+            try:
+                proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+    failed = {k: c for k, c in codes.items() if c not in (EXIT_DONE, EXIT_STOPPED)}
+    if failed:
+        name, code = next(iter(failed.items()))
+        last = "\n".join(procs[name][2][-8:])
+        raise RuntimeError(f"the selection of {name} failed (exit {code}); its last lines:\n{last}")
+    stopped = [(procs[k][2] or [f"{k}: stopped"])[-1].removeprefix(STOPPED_PREFIX)
+               for k, c in codes.items() if c == EXIT_STOPPED]
+    if stopped:
+        raise TimeLimitReached("; ".join(stopped))
+    import json
+
+    return {t.name: json.loads((work / f"{t.name}.json").read_text()) for t in ctx.tasks}
+
+
+def _worker_main(argv: list[str] | None = None) -> int:
+    """`python -m codesign.study.selecting ROOT WORK TASK [--time-limit S] [--parent-pid P]`: one
+    task's selection for the study in ROOT (whose process holds the folder's lock), in the partial
+    folder WORK."""
+    parser = argparse.ArgumentParser(prog="python -m codesign.study.selecting",
+                                     description=_worker_main.__doc__)
+    parser.add_argument("root", type=Path)
+    parser.add_argument("work", type=Path)
+    parser.add_argument("task")
+    parser.add_argument("--time-limit", type=float, default=None)
+    parser.add_argument("--parent-pid", type=int, default=None, help="exit when this process dies")
+    args = parser.parse_args(argv)
+    if args.parent_pid is not None and not _die_with(args.parent_pid):
+        return EXIT_STOPPED
+
+    from codesign.cli._common import quiet_mjx_import
+    from codesign.cli.compile_cache import configure
+    from codesign.study.runner import Context
+    from codesign.study.spec import load_study
+
+    configure()
+    quiet_mjx_import()
+    spec = load_study(args.root / state.SPEC_FILE)
+    deadline = None if args.time_limit is None else time.monotonic() + args.time_limit
+    folder = state.StudyFolder(args.root.resolve(), spec)  # its lock is the study process's
+    ctx = Context(spec, folder, lambda line: print(line, flush=True), None, deadline)
+    task = next((t for t in ctx.tasks if t.name == args.task), None)
+    if task is None:
+        print(f"{args.task!r} is not a task of the study in {args.root}", flush=True)
+        return EXIT_USAGE
+    try:
+        select_task(ctx, task, args.work)
+    except TimeLimitReached as stop:
+        print(f"{STOPPED_PREFIX}{stop}", flush=True)
+        return EXIT_STOPPED
+    except KeyboardInterrupt:
+        return 130
+    return EXIT_DONE
+
+
+if __name__ == "__main__":
+    sys.exit(_worker_main())
