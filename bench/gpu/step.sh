@@ -1,6 +1,7 @@
 # The GPU measurements still owed, one step per lent-machine command (each fits its 10 minutes with
 # slack; logs go into $OUT, which comes back even when a command is killed). Run on the machine as
-#   bash bench/gpu/step.sh STEP        (carry .whl and .anchors; see docs/benchmarks.md)
+#   bash bench/gpu/step.sh STEP        (carry .whl and .anchors, and .whl_anchor for go1 and physics;
+#                                        see docs/benchmarks.md)
 # Steps, in the order to run them (one after another on one warm machine for back-to-back figures):
 #   latency    one selection episode (1000 steps) at B = 20 and 450: ours with the env's step,
 #              with mjx.step's solver loop, then the anchor's mjx_latency.py                 (~300 s)
@@ -9,8 +10,9 @@
 #   train      our `paper` training for 240 s: compile time and steady env steps/s            (~320 s)
 #   select     1000 task-1 trials: 500 random + 500 TPE; 100 + 2 x 450; the thesis scheme (2 rounds);
 #              500 + 500 again with the compiled programs cached                          (~480 s)
-#   study      the paper study with the shipped policy, 500 s (STUDY_LIMIT) at a time; repeat until done
-#              (unpack the returned paper_study.tgz here; carry runs/paper_study and runs/.jax_cache)
+#   study      the paper study with the shipped policy, 440 s (STUDY_LIMIT) at a time, the two tasks'
+#              selections side by side (--parallel-tasks); repeat until done (unpack the returned
+#              paper_study.tgz here; carry runs/paper_study, and runs/.jax_cache while it is small)
 set -u
 step=${1:?usage: bash bench/gpu/step.sh latency|physics|go1|train|select|study}
 out=${OUT:-/tmp/out}
@@ -37,8 +39,11 @@ case $step in
   study)   if [ -d runs/paper_study ]; then what="resume runs/paper_study"
            else what="run bench/gpu_paper_study.toml --out runs/paper_study"; fi
            export JAX_COMPILATION_CACHE_DIR=$PWD/runs/.jax_cache   # compiled episodes, carried too
-           limit=${STUDY_LIMIT:-500}   # seconds of study per command; the command needs ~60 more
-           timeout $((limit + 60)) python3 -m codesign study $what --time-limit "$limit" -q > "$out/study.log" 2>&1; r=$?
+           limit=${STUDY_LIMIT:-440}   # seconds of study per command; a round may end up to ~60 s past it
+           stamp='import sys, time; t0 = time.monotonic()
+for line in sys.stdin: print(f"{time.monotonic() - t0:7.1f} {line}", end="", flush=True)'
+           timeout $((limit + 100)) python3 -m codesign study $what --time-limit "$limit" --parallel-tasks 2>&1 \
+             | python3 -u -c "$stamp" > "$out/study.log"; r=${PIPESTATUS[0]}   # lines stamped in seconds
            # bring the folder back (carry it to the next machine; print files are rebuilt on resume)
            tar czf "$out/paper_study.tgz" --exclude='*.stl' --exclude='*.3mf' --exclude='*.step' runs/paper_study \
              $( [ -d runs/.jax_cache ] && echo runs/.jax_cache )
