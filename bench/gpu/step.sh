@@ -12,7 +12,9 @@
 #              500 + 500 again with the compiled programs cached                          (~480 s)
 #   study      the paper study with the shipped policy, 440 s (STUDY_LIMIT) at a time, the two tasks'
 #              selections side by side (--parallel-tasks); repeat until done (unpack the returned
-#              paper_study.tgz here; carry runs/paper_study, and runs/.jax_cache while it is small)
+#              paper_study.tgz here; carry runs/paper_study, and runs/.jax_cache while it is small).
+#              STUDY_TASK=task2: that task's selection only, returned as paper_study_task2.tgz (its
+#              Optuna storage) while another machine selects the other task in its own copy
 set -u
 step=${1:?usage: bash bench/gpu/step.sh latency|physics|go1|train|select|study}
 out=${OUT:-/tmp/out}
@@ -42,6 +44,14 @@ case $step in
            limit=${STUDY_LIMIT:-440}   # seconds of study per command; a round may end up to ~60 s past it
            stamp='import sys, time; t0 = time.monotonic()
 for line in sys.stdin: print(f"{time.monotonic() - t0:7.1f} {line}", end="", flush=True)'
+           if [ -n "${STUDY_TASK:-}" ]; then   # this task's selection only (the others run elsewhere)
+             timeout $((limit + 100)) python3 -m codesign.study.selecting runs/paper_study \
+               runs/paper_study/.partial/select "$STUDY_TASK" --time-limit "$limit" 2>&1 \
+               | python3 -u -c "$stamp" > "$out/study.log"; r=${PIPESTATUS[0]}
+             tar czf "$out/paper_study_$STUDY_TASK.tgz" runs/paper_study/.partial/select/"$STUDY_TASK".db* \
+               $( [ -d runs/.jax_cache ] && echo runs/.jax_cache )
+             exit $r
+           fi
            timeout $((limit + 100)) python3 -m codesign study $what --time-limit "$limit" --parallel-tasks 2>&1 \
              | python3 -u -c "$stamp" > "$out/study.log"; r=${PIPESTATUS[0]}   # lines stamped in seconds
            # bring the folder back (carry it to the next machine; print files are rebuilt on resume)
