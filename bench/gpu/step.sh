@@ -45,7 +45,7 @@ case $step in
            stamp='import sys, time; t0 = time.monotonic()
 for line in sys.stdin: print(f"{time.monotonic() - t0:7.1f} {line}", end="", flush=True)'
            if [ -n "${STUDY_TASK:-}" ]; then   # this task's selection only (the others run elsewhere)
-             timeout $((limit + 100)) python3 -m codesign.study.selecting runs/paper_study \
+             timeout $((limit + 100)) python3 -m codesign.study.select_worker runs/paper_study \
                runs/paper_study/.partial/select "$STUDY_TASK" --time-limit "$limit" 2>&1 \
                | python3 -u -c "$stamp" > "$out/study.log"; r=${PIPESTATUS[0]}
              tar czf "$out/paper_study_$STUDY_TASK.tgz" runs/paper_study/.partial/select/"$STUDY_TASK".db* \

@@ -4,7 +4,7 @@
 kept) and, once the budget is met, writes WORK/<task>.json.
 
 `select_in_processes` runs `select_task` for every task at once, one Python process per task
-(`python -m codesign.study.selecting ROOT WORK TASK --time-limit S --parent-pid P`). On a GPU a
+(`python -m codesign.study.select_worker ROOT WORK TASK --time-limit S --parent-pid P`). On a GPU a
 round of the thesis scheme (20 designs) is latency-bound, not throughput-bound (docs/benchmarks.md:
 20 designs step in 3.7 ms, 450 in 4.8 ms), so the tasks' rounds can overlap on one card instead of
 queueing. Each task keeps its own storage, seed and compiled episode, so the outputs are those of
@@ -15,14 +15,12 @@ progress lines to the study process, die with it, and stop at the study's time l
 
 from __future__ import annotations
 
-import argparse
 import math
 import os
 import signal
 import subprocess
 import sys
 import threading
-import time
 from pathlib import Path
 from typing import Any
 
@@ -119,19 +117,6 @@ def worker_env(n_workers: int, environ: dict[str, str] | None = None) -> dict[st
     return env
 
 
-def _die_with(parent_pid: int) -> bool:
-    """Linux: this worker gets SIGTERM when the study process dies, even by SIGKILL. False when the
-    study process is already gone. (Set in the worker, not between fork and exec: JAX's threads
-    make anything but exec unsafe there.)"""
-    try:
-        import ctypes
-
-        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):  # not Linux: the worker outlives a killed study
-        pass
-    return os.getppid() == parent_pid
-
-
 def _forward(proc: subprocess.Popen, say, lock: threading.Lock, tail: list[str]) -> None:
     for line in proc.stdout:
         line = line.rstrip("\n")
@@ -153,7 +138,7 @@ def select_in_processes(ctx, work: Path) -> dict[str, dict[str, Any]]:
     ctx.say(f"  select: {n} tasks in {n} processes side by side")
     try:
         for task in ctx.tasks:
-            cmd = [sys.executable, "-m", "codesign.study.selecting", str(ctx.root), str(work), task.name,
+            cmd = [sys.executable, "-m", "codesign.study.select_worker", str(ctx.root), str(work), task.name,
                    "--parent-pid", str(os.getpid())]
             if left is not None:
                 cmd += ["--time-limit", repr(max(left, 1e-3))]
@@ -189,47 +174,3 @@ def select_in_processes(ctx, work: Path) -> dict[str, dict[str, Any]]:
     import json
 
     return {t.name: json.loads((work / f"{t.name}.json").read_text()) for t in ctx.tasks}
-
-
-def _worker_main(argv: list[str] | None = None) -> int:
-    """`python -m codesign.study.selecting ROOT WORK TASK [--time-limit S] [--parent-pid P]`: one
-    task's selection for the study in ROOT (whose process holds the folder's lock), in the partial
-    folder WORK."""
-    parser = argparse.ArgumentParser(prog="python -m codesign.study.selecting",
-                                     description=_worker_main.__doc__)
-    parser.add_argument("root", type=Path)
-    parser.add_argument("work", type=Path)
-    parser.add_argument("task")
-    parser.add_argument("--time-limit", type=float, default=None)
-    parser.add_argument("--parent-pid", type=int, default=None, help="exit when this process dies")
-    args = parser.parse_args(argv)
-    if args.parent_pid is not None and not _die_with(args.parent_pid):
-        return EXIT_STOPPED
-
-    from codesign.cli._common import quiet_mjx_import
-    from codesign.cli.compile_cache import configure
-    from codesign.study.runner import Context
-    from codesign.study.spec import load_study
-
-    configure()
-    quiet_mjx_import()
-    spec = load_study(args.root / state.SPEC_FILE)
-    deadline = None if args.time_limit is None else time.monotonic() + args.time_limit
-    folder = state.StudyFolder(args.root.resolve(), spec)  # its lock is the study process's
-    ctx = Context(spec, folder, lambda line: print(line, flush=True), None, deadline)
-    task = next((t for t in ctx.tasks if t.name == args.task), None)
-    if task is None:
-        print(f"{args.task!r} is not a task of the study in {args.root}", flush=True)
-        return EXIT_USAGE
-    try:
-        select_task(ctx, task, args.work)
-    except TimeLimitReached as stop:
-        print(f"{STOPPED_PREFIX}{stop}", flush=True)
-        return EXIT_STOPPED
-    except KeyboardInterrupt:
-        return 130
-    return EXIT_DONE
-
-
-if __name__ == "__main__":
-    sys.exit(_worker_main())

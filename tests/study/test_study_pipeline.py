@@ -362,9 +362,9 @@ def test_a_task_process_refuses_a_task_its_study_does_not_have(tmp_path, capsys)
                          'tasks = ["task1"]\ntrials = 4\nbatch = 4\nstartup_trials = 4\n')
     folder = tmp_path / "one"
     run_study(load_study(spec_file), folder, say=lambda _: None, until="policy")
-    from codesign.study import selecting
+    from codesign.study import select_worker, selecting
 
-    assert selecting._worker_main([str(folder), str(tmp_path), "task2"]) == selecting.EXIT_USAGE
+    assert select_worker.main([str(folder), str(tmp_path), "task2"]) == selecting.EXIT_USAGE
     assert "'task2' is not a task of the study" in capsys.readouterr().out
     assert not list(tmp_path.glob("*.db"))
 
@@ -376,7 +376,7 @@ def _task_processes(folder: Path) -> list[int]:
             argv = cmdline.read_bytes().split(b"\0")
         except OSError:
             continue
-        if b"codesign.study.selecting" in argv and str(folder).encode() in argv:
+        if b"codesign.study.select_worker" in argv and str(folder).encode() in argv:
             pids.append(int(cmdline.parent.name))
     return pids
 
