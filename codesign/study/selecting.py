@@ -15,12 +15,14 @@ progress lines to the study process, die with it, and stop at the study's time l
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import signal
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 from typing import Any
 
@@ -130,7 +132,8 @@ def select_in_processes(ctx, work: Path) -> dict[str, dict[str, Any]]:
     """Every task's `select_task` in its own process at once; {task: summary}.
 
     Raises TimeLimitReached when any stopped at the time limit (the others' work is kept too) and
-    RuntimeError naming the task and its last lines when one failed."""
+    RuntimeError naming the task and its last lines as soon as one fails (the others are stopped,
+    their finished rounds kept)."""
     left = ctx.time_left()
     n = len(ctx.tasks)
     lock = threading.Lock()
@@ -148,10 +151,13 @@ def select_in_processes(ctx, work: Path) -> dict[str, dict[str, Any]]:
             thread = threading.Thread(target=_forward, args=(proc, ctx.say, lock, tail), daemon=True)
             thread.start()
             procs[task.name] = (proc, thread, tail)
-        codes = {}
-        for name, (proc, thread, _) in procs.items():
-            codes[name] = proc.wait()
-            thread.join()
+        codes: dict[str, int] = {}
+        while len(codes) < n and not any(c not in (EXIT_DONE, EXIT_STOPPED) for c in codes.values()):
+            for name, (proc, thread, _) in procs.items():  # poll: a failing task stops the rest at once
+                if name not in codes and proc.poll() is not None:
+                    thread.join()
+                    codes[name] = proc.returncode
+            time.sleep(0.2)
     finally:
         for proc, _, _ in procs.values():
             if proc.poll() is None:  # interrupted or failed to start the rest: stop the others
@@ -171,6 +177,4 @@ def select_in_processes(ctx, work: Path) -> dict[str, dict[str, Any]]:
                for k, c in codes.items() if c == EXIT_STOPPED]
     if stopped:
         raise TimeLimitReached("; ".join(stopped))
-    import json
-
     return {t.name: json.loads((work / f"{t.name}.json").read_text()) for t in ctx.tasks}

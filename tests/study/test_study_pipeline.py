@@ -330,30 +330,39 @@ def test_tasks_selected_in_parallel_processes_match_the_sequential_stage(smoke_s
     assert seq_record["digest"] == par_record["digest"]
 
 
-def test_a_failing_task_process_is_reported_with_its_task_and_last_lines(tmp_path):
-    """A task's process that dies (here: its study folder has no study.toml) fails the stage with the
-    task's name and the error, not a hang or a silent empty result."""
+def _two_task_folder(tmp_path: Path, episode_steps: int, trials: int = 4) -> Path:
+    """A two-task study folder on the packaged policy, its policy stage done (no compile)."""
+    spec_file = tmp_path / "two.toml"
+    spec_file.write_text('[study]\nname = "two"\npreset = "quick"\npolicy = "packaged"\nseed = 0\n'
+                         f'tasks = ["task1", "task2"]\ntrials = {trials}\nbatch = 4\nstartup_trials = 4\n'
+                         f'episode_steps = {episode_steps}\n')
+    folder = tmp_path / "two"
+    run_study(load_study(spec_file), folder, say=lambda _: None, until="policy")
+    return folder
+
+
+def test_a_failing_task_process_fails_the_stage_at_once_and_stops_the_others(tmp_path):
+    """One task's process dies at start while the other is compiling: the stage fails within
+    seconds with that task's name and its last line, and the other process is stopped."""
+    from types import SimpleNamespace
+
     from codesign.study import selecting
-    from codesign.task import load_task
 
-    class Ctx:
-        root = tmp_path / "not-a-study"
-        tasks = [load_task("task1"), load_task("task2")]
-        said: list[str] = []
-
-        def say(self, line):
-            self.said.append(line)
-
-        def time_left(self):
-            return None
-
-    Ctx.root.mkdir()
+    folder = _two_task_folder(tmp_path, episode_steps=400, trials=400)
+    work = folder / ".partial" / "select"
+    work.mkdir(parents=True, exist_ok=True)
+    said: list[str] = []
+    ctx = SimpleNamespace(root=folder, tasks=[SimpleNamespace(name="task1"), SimpleNamespace(name="task9")],
+                          say=said.append, time_left=lambda: None)
+    tic = time.monotonic()
     with pytest.raises(RuntimeError) as err:
-        selecting.select_in_processes(Ctx(), tmp_path)
+        selecting.select_in_processes(ctx, work)
+    assert time.monotonic() - tic < 60  # task1's 100 rounds alone would take many minutes
     message = str(err.value)
-    assert "the selection of task1 failed (exit 1)" in message
-    assert "study.toml" in message
-    assert not list(tmp_path.glob("*.json"))
+    assert "the selection of task9 failed (exit 2)" in message
+    assert "'task9' is not a task of the study" in message
+    assert _task_processes(folder) == []
+    assert not list(work.glob("*.json"))
 
 
 def test_a_task_process_refuses_a_task_its_study_does_not_have(tmp_path, capsys):
@@ -389,12 +398,7 @@ def test_killing_the_study_process_stops_its_task_processes(tmp_path):
     import signal
     import sys
 
-    spec_file = tmp_path / "two.toml"
-    spec_file.write_text('[study]\nname = "two"\npreset = "quick"\npolicy = "packaged"\nseed = 0\n'
-                         'tasks = ["task1", "task2"]\ntrials = 4\nbatch = 4\nstartup_trials = 4\n'
-                         'episode_steps = 400\n')
-    folder = tmp_path / "two"
-    run_study(load_study(spec_file), folder, say=lambda _: None, until="policy")
+    folder = _two_task_folder(tmp_path, episode_steps=400)
     study = subprocess.Popen([sys.executable, "-m", "codesign", "study", "resume", str(folder),
                               "--parallel-tasks"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     started = set()
