@@ -344,6 +344,7 @@ def select(
             max_retries=max_retries,
             orphan_after_s=orphan_after_s,
             heartbeat=handle.heartbeat_interval is not None,
+            one_machine=handle.one_machine,
         )
         c = workers.counts(study)
         if c.complete >= budget:

@@ -59,6 +59,13 @@ class StorageHandle:
     kind: str
     heartbeat_interval: int | None = None
 
+    @property
+    def one_machine(self) -> bool:
+        """True for a SQLite file without heartbeats: one machine uses it at a time (SQLite's locks
+        do not hold across a network filesystem), so a trial RUNNING for a worker of another
+        machine was running when the file was copied here, and no one will finish it."""
+        return self.kind == "sqlite" and self.heartbeat_interval is None
+
     @contextlib.contextmanager
     def heartbeat(self, trial_ids: Sequence[int]) -> Iterator[None]:
         """Beat for `trial_ids` while the block runs (a no-op without heartbeats)."""

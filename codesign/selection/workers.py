@@ -7,7 +7,10 @@ pid and the process start time). A RUNNING trial is stale when
   * its RDB heartbeat is older than the grace period: Optuna's `fail_stale_trials`, for workers on
     other machines (PostgreSQL);
   * it has no worker attribute and started more than `orphan_after_s` ago (its worker died between
-    creating the trial and tagging it).
+    creating the trial and tagging it);
+  * its worker ran on another machine and the storage is a SQLite file without heartbeats, which
+    one machine uses at a time: the file was copied here mid-round (a study moved from a laptop to
+    a GPU machine and back), so that worker will never finish the trial.
 Stale trials are failed (state FAIL, user attribute `stale`) and their parameters enqueued once
 more (`retry_of`), so a killed worker loses no completed trial and its unfinished designs are asked
 again. A trial is COMPLETE once, by the tell of its own worker, so none is counted twice.
@@ -109,8 +112,11 @@ class WorkerIdentity:
         return state not in ("Z", "X") and (not self.start or start == self.start)
 
 
-def stale_reason(trial: FrozenTrial, me: WorkerIdentity, orphan_after_s: float) -> str:
-    """Why a RUNNING trial is stale, or "" when it may still be running."""
+def stale_reason(trial: FrozenTrial, me: WorkerIdentity, orphan_after_s: float,
+                 one_machine: bool = False) -> str:
+    """Why a RUNNING trial is stale, or "" when it may still be running. `one_machine`: the storage
+    is used by one machine at a time (`StorageHandle.one_machine`), so another machine's worker is
+    not running it here."""
     owner = WorkerIdentity.from_attr(trial.user_attrs.get("worker"))
     if owner is None:
         started = trial.datetime_start
@@ -120,6 +126,8 @@ def stale_reason(trial: FrozenTrial, me: WorkerIdentity, orphan_after_s: float) 
         return "orphan" if age > orphan_after_s else ""
     if owner.same_machine(me) and owner != me and not owner.is_alive():
         return f"dead_worker {owner.id}"
+    if one_machine and not owner.same_machine(me):
+        return f"copied_from {owner.id}"
     return ""
 
 
@@ -152,15 +160,17 @@ def reclaim_stale(
     max_retries: int = 1,
     orphan_after_s: float = DEFAULT_ORPHAN_AFTER_S,
     heartbeat: bool = False,
+    one_machine: bool = False,
 ) -> list[int]:
-    """Fail the stale RUNNING trials of a study and re-enqueue them; returns their numbers."""
+    """Fail the stale RUNNING trials of a study and re-enqueue them; returns their numbers.
+    `one_machine`: see `stale_reason` (a study file copied from another machine mid-round)."""
     if heartbeat:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
             optuna.storages.fail_stale_trials(study)  # its callback enqueues the retries
     failed = []
     for trial in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
-        reason = stale_reason(trial, me, orphan_after_s)
+        reason = stale_reason(trial, me, orphan_after_s, one_machine)
         if reason and fail_trial(study, trial, "stale", reason):
             failed.append(trial.number)
             retried = enqueue_retry(study, trial, max_retries)

@@ -402,6 +402,41 @@ def test_stale_heartbeat_of_another_machine_is_failed_and_retried(tmp_path, kind
         optuna.delete_study(study_name=name, storage=url)
 
 
+@pytest.mark.parametrize("kind", ["sqlite", "journal"])
+def test_a_study_file_copied_mid_round_from_another_machine_is_continued(tmp_path, kind):
+    """A SQLite study copied here while another machine's worker had a round RUNNING (a study moved
+    between a laptop and a GPU machine): those trials are failed as copied and their designs asked
+    again, and the budget is met. A journal file may be shared by machines (NFS), so there another
+    machine's RUNNING trial is left to its worker."""
+    url, name, policy = _url(kind, tmp_path), f"copied-{uuid.uuid4().hex[:8]}", "sha256:copied"
+    select(make_evaluator("analytic:bowl", TASK), TASK, budget=20, storage=url, study_name=name,
+           sampler=SMALL, plan=BatchPlan(10), policy=policy)
+    handle = open_storage(url)
+    study = optuna.load_study(study_name=name, storage=handle.storage)
+    elsewhere = workers.WorkerIdentity("gpu-box", "other-boot", 4242, "99")
+    for _ in range(3):  # the other machine's round, asked and not told when the file was copied
+        trial = study.ask(fixed_distributions=study.trials[0].distributions)
+        trial.set_user_attr("worker", elsewhere.as_attr())
+    running = {t.number: t.params for t in study.get_trials(states=(TrialState.RUNNING,))}
+    assert len(running) == 3
+    me = workers.WorkerIdentity.current()
+    if kind == "journal":
+        assert not handle.one_machine
+        assert workers.reclaim_stale(study, me, one_machine=handle.one_machine) == []
+        return
+    assert handle.one_machine
+    result = select(make_evaluator("analytic:bowl", TASK), TASK, budget=30, storage=url, study_name=name,
+                    sampler=SMALL, plan=BatchPlan(10), policy=policy, wait_for_others=False)
+    trials = _trials(url, name)
+    assert result.n_complete == 30 == sum(t.state == TrialState.COMPLETE for t in trials)
+    for number in running:
+        assert trials[number].state == TrialState.FAIL
+        assert trials[number].user_attrs["stale"] == f"copied_from {elsewhere.id}"
+    retried = {t.user_attrs["retry_of"]: t.params for t in trials
+               if t.state == TrialState.COMPLETE and "retry_of" in t.user_attrs}
+    assert retried == running  # the copied round's designs were evaluated here, once each
+
+
 def test_over_budget_trials_are_dropped_unevaluated():
     study = optuna.create_study()
     me = workers.WorkerIdentity.current()
