@@ -169,14 +169,17 @@ def reclaim_stale(
             warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
             optuna.storages.fail_stale_trials(study)  # its callback enqueues the retries
     failed = []
+    by_reason: dict[str, list[tuple[int, bool]]] = {}
     for trial in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
         reason = stale_reason(trial, me, orphan_after_s, one_machine)
         if reason and fail_trial(study, trial, "stale", reason):
             failed.append(trial.number)
-            retried = enqueue_retry(study, trial, max_retries)
-            log.warning(
-                "trial %d was stale (%s): failed%s", trial.number, reason, ", re-enqueued" if retried else ""
-            )
+            by_reason.setdefault(reason, []).append((trial.number, enqueue_retry(study, trial, max_retries)))
+    for reason, trials in by_reason.items():  # one line per dead worker, not per trial
+        numbers = ", ".join(str(n) for n, _ in trials)
+        retried = sum(r for _, r in trials)
+        log.warning("%d stale trial%s (%s) failed, %d re-enqueued: %s", len(trials),
+                    "s" if len(trials) > 1 else "", reason, retried, numbers)
     return failed
 
 

@@ -403,7 +403,7 @@ def test_stale_heartbeat_of_another_machine_is_failed_and_retried(tmp_path, kind
 
 
 @pytest.mark.parametrize("kind", ["sqlite", "journal"])
-def test_a_study_file_copied_mid_round_from_another_machine_is_continued(tmp_path, kind):
+def test_a_study_file_copied_mid_round_from_another_machine_is_continued(tmp_path, kind, caplog):
     """A SQLite study copied here while another machine's worker had a round RUNNING (a study moved
     between a laptop and a GPU machine): those trials are failed as copied and their designs asked
     again, and the budget is met. A journal file may be shared by machines (NFS), so there another
@@ -425,8 +425,12 @@ def test_a_study_file_copied_mid_round_from_another_machine_is_continued(tmp_pat
         assert workers.reclaim_stale(study, me, one_machine=handle.one_machine) == []
         return
     assert handle.one_machine
-    result = select(make_evaluator("analytic:bowl", TASK), TASK, budget=30, storage=url, study_name=name,
-                    sampler=SMALL, plan=BatchPlan(10), policy=policy, wait_for_others=False)
+    with caplog.at_level("WARNING", logger="codesign.selection.workers"):
+        result = select(make_evaluator("analytic:bowl", TASK), TASK, budget=30, storage=url, study_name=name,
+                        sampler=SMALL, plan=BatchPlan(10), policy=policy, wait_for_others=False)
+    stale_lines = [r.getMessage() for r in caplog.records if "stale" in r.getMessage()]
+    assert stale_lines == [f"3 stale trials (copied_from {elsewhere.id}) failed, 3 re-enqueued: "
+                           + ", ".join(str(n) for n in sorted(running))]  # one line, not one per trial
     trials = _trials(url, name)
     assert result.n_complete == 30 == sum(t.state == TrialState.COMPLETE for t in trials)
     for number in running:
