@@ -6,8 +6,8 @@ kept) and, once the budget is met, writes WORK/<task>.json.
 `select_in_processes` runs `select_task` for every task at once, one Python process per task
 (`python -m codesign.study.select_worker ROOT WORK TASK --time-limit S --parent-pid P`). On a GPU a
 round of the thesis scheme (20 designs) is latency-bound, not throughput-bound (docs/benchmarks.md:
-20 designs step in 3.7 ms, 450 in 4.8 ms), so the tasks' rounds can overlap on one card instead of
-queueing. Each task keeps its own storage, seed and compiled episode, so the outputs are those of
+on a GPU 20 designs step in 3.7 ms, 450 in 4.8 ms), so the tasks' rounds overlap instead of
+queueing (on 2 CPU cores two tasks went at 0.83 and 0.82 of their solo speed, docs/study.md). Each task keeps its own storage, seed and compiled episode, so the outputs are those of
 the sequential stage (tests/study/test_study_pipeline.py). The processes allocate GPU memory as they
 need it (XLA_PYTHON_CLIENT_PREALLOCATE=false unless the user set how JAX allocates), send their
 progress lines to the study process, die with it, and stop at the study's time limit.
