@@ -14,8 +14,9 @@ UNTIL_HELP = "stop after this stage: policy, select, evaluate, export, bundle or
 TIME_LIMIT_HELP = ("wall seconds for this run; then stop at the next training checkpoint, selection round "
                    "or stage, keep the work and exit 3 (resume continues)")
 TIME_LIMIT_EXIT = 3
-PARALLEL_HELP = ("select every task at once, each in its own process: on a GPU a selection round is "
-                 "latency-bound, so the tasks' rounds overlap on one card (same results as without)")
+PARALLEL_HELP = ("select every task at once, each in its own process: a selection round is latency-bound "
+                 "(one process keeps neither a GPU nor 2 CPU cores busy), so the tasks' rounds overlap "
+                 "(same results as without)")
 
 
 def _time_limit(seconds: Optional[float]) -> Optional[float]:
