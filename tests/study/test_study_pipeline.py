@@ -415,3 +415,15 @@ def test_killing_the_study_process_stops_its_task_processes(tmp_path):
     assert _task_processes(folder) == []
     r = runner.invoke(app, ["study", "resume", str(folder), "--until", "policy"])  # the lock is free
     assert r.exit_code == 0 and "policy: skipped" in r.output, r.output
+
+
+def test_task_processes_share_a_gpu_by_allocating_on_demand():
+    """JAX preallocates 75 % of a GPU per process, so two task processes would not fit one card:
+    they allocate on demand, unless the user chose how JAX allocates."""
+    from codesign.study.selecting import worker_env
+
+    assert worker_env(2, {"PATH": "/bin"}) == {"PATH": "/bin", "XLA_PYTHON_CLIENT_PREALLOCATE": "false"}
+    assert worker_env(1, {"PATH": "/bin"}) == {"PATH": "/bin"}
+    for chosen in ({"XLA_PYTHON_CLIENT_MEM_FRACTION": ".3"}, {"XLA_PYTHON_CLIENT_PREALLOCATE": "true"},
+                   {"XLA_PYTHON_CLIENT_ALLOCATOR": "platform"}):
+        assert worker_env(2, chosen) == chosen
