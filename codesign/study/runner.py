@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -27,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from codesign.study import state
-from codesign.study.selecting import TimeLimitReached
+from codesign.study.selecting import TimeLimitReached, finite_or_none
 from codesign.study.spec import POLICY_PACKAGED, StudyError, StudySpec, load_study, packaged_policy_dir
 
 STAGE_NAMES = ("policy", "select", "evaluate", "export", "bundle", "report")
@@ -171,10 +170,6 @@ def _policy_still_valid(ctx: Context) -> tuple[bool, str]:
     return True, ""
 
 
-def _finite(x: Any) -> Any:
-    return float(x) if isinstance(x, (int, float)) and math.isfinite(x) else None
-
-
 def stage_select(ctx: Context, work: Path) -> dict[str, Any]:
     from codesign.study import selecting
 
@@ -199,7 +194,7 @@ def stage_evaluate(ctx: Context, work: Path) -> dict[str, Any]:
         by_label = dict(zip(labels, results, strict=True))
         title = f"{task.name}: simulation, seed {spec.seed}, {task.episode_steps} steps"
         table = comparison_table(by_label, baseline=spec.baseline, title=title)
-        rows = [{k: (_finite(v) if isinstance(v, float) else v) for k, v in r.items()} for r in table.rows]
+        rows = [{k: (finite_or_none(v) if isinstance(v, float) else v) for k, v in r.items()} for r in table.rows]
         data = {
             "task": task.name, "seed": spec.seed, "episode_steps": task.episode_steps,
             "baseline": spec.baseline, "title": table.title,

@@ -36,7 +36,8 @@ class TimeLimitReached(Exception):
     """Raised inside a stage that stopped at the study's time limit with its work kept for resume."""
 
 
-def _finite(x: Any) -> Any:
+def finite_or_none(x: Any) -> Any:
+    """A finite number as float, else None (JSON has no inf or NaN)."""
     return float(x) if isinstance(x, (int, float)) and math.isfinite(x) else None
 
 
@@ -65,7 +66,7 @@ def select_task(ctx, task, work: Path) -> dict[str, Any]:
                         sampler=SamplerConfig(n_startup_trials=spec.startup_trials),
                         policy=ctx.policy_tag(), progress=progress, stop_after_s=ctx.time_left())
         study = optuna.load_study(study_name=task.name, storage=handle.storage)
-        trials = [{"number": t.number, "state": t.state.name, "value": _finite(t.value),
+        trials = [{"number": t.number, "state": t.state.name, "value": finite_or_none(t.value),
                    "params": {k: float(v) for k, v in t.params.items()},
                    "design": t.user_attrs.get("design"), "failed": t.user_attrs.get("failed") or False,
                    "cot": (t.user_attrs.get("eval") or {}).get("cot")}
