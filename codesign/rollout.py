@@ -3,6 +3,13 @@
 Every design in one call sees the same noise, pushes and commands: all envs start from the same
 key (only the bank row differs) and the command schedule is imposed on all of them. Used by
 `dogger policy eval` and by the design-selection evaluator.
+
+With several local devices (GPUs, or CPU devices made with XLA's
+`--xla_force_host_platform_device_count`: `codesign.cli.cpu_devices`) and a batch they divide,
+each device runs the whole episode for its own share of the designs, with no communication between
+them. On a 2-core CPU that runs 20 designs 2.2x faster than one device (docs/selection.md). A
+design's result then differs from the one-device run by float rounding only, by as much as
+changing the batch size does (up to 1.7 % of CoT over a 1500-step task-2 episode, either way).
 """
 
 from __future__ import annotations
@@ -40,7 +47,7 @@ def run_episode(env: QuadrupedEnv, policy: Callable[[jax.Array], jax.Array], com
     `rows` comes from `env.rows_of(bank)`: new designs of the same count reuse the compiled episode.
     """
     rows = env.row(jnp.arange(env.bank.size)) if rows is None else rows
-    fn = _episode_fn(env, policy)
+    fn = _episode_fn(env, policy, _devices_for(len(rows["bank_index"])))
     out = jax.device_get(fn(rows, jnp.asarray(commands, dtype=jnp.float32), jax.random.PRNGKey(seed)))
     done = np.asarray(out["done"]).T > 0
     power, xy = np.asarray(out["power"]).T, np.transpose(np.asarray(out["xy"]), (1, 0, 2))
@@ -52,12 +59,19 @@ def run_episode(env: QuadrupedEnv, policy: Callable[[jax.Array], jax.Array], com
     )
 
 
-_CACHE: dict[tuple[int, int], Callable] = {}
+_CACHE: dict[tuple[int, int, int], Callable] = {}
 
 
-def _episode_fn(env: QuadrupedEnv, policy: Callable) -> Callable:
-    """The jitted episode for (env, policy), compiled once per batch size and episode length."""
-    key = (id(env), id(policy))
+def _devices_for(batch: int) -> int:
+    """How many local devices share a batch of `batch` designs: all of them if they divide it, else one."""
+    n = jax.local_device_count()
+    return n if n > 1 and batch % n == 0 else 1
+
+
+def _episode_fn(env: QuadrupedEnv, policy: Callable, devices: int = 1) -> Callable:
+    """The jitted episode for (env, policy) on the first `devices` local devices, compiled once per
+    batch size and episode length."""
+    key = (id(env), id(policy), devices)
     if key in _CACHE:
         return _CACHE[key]
     reset = jax.vmap(env.reset_from, in_axes=(None, 0))  # the same key for every design: CRN
@@ -77,10 +91,15 @@ def _episode_fn(env: QuadrupedEnv, policy: Callable) -> Callable:
         }
         return nxt, out
 
-    @jax.jit
     def episode(rows, commands, key):
         _, out = jax.lax.scan(one_step, reset(key, rows), commands)
         return out
 
-    _CACHE[key] = episode
-    return episode
+    if devices > 1:  # designs split over the devices (rows and outputs' design axis), the rest copied
+        from jax.sharding import PartitionSpec as P
+
+        from codesign.ppo.parallel import AXIS, make_mesh, shard_map
+
+        episode = shard_map(episode, make_mesh(devices), in_specs=(P(AXIS), P(), P()), out_specs=P(None, AXIS))
+    _CACHE[key] = jax.jit(episode)
+    return _CACHE[key]

@@ -1,6 +1,7 @@
 """One task's selection of a study, in its own process: what `selecting.select_in_processes` starts.
 
     python -m codesign.study.select_worker ROOT WORK TASK [--time-limit S] [--parent-pid P]
+                                          [--cpu-devices N]
 
 ROOT is the study folder (its `dogger study` process holds the folder's lock), WORK the select
 stage's partial folder. Exit 0: the task's budget is met and WORK/<task>.json written; 3: stopped
@@ -17,6 +18,7 @@ import sys
 import time
 from pathlib import Path
 
+from codesign.cli.cpu_devices import cores, split_cpu
 from codesign.study import state
 from codesign.study.selecting import EXIT_DONE, EXIT_STOPPED, EXIT_USAGE, STOPPED_PREFIX, TimeLimitReached
 from codesign.study.selecting import select_task
@@ -46,7 +48,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("task")
     parser.add_argument("--time-limit", type=float, default=None)
     parser.add_argument("--parent-pid", type=int, default=None, help="exit when this process dies")
+    parser.add_argument("--cpu-devices", type=int, default=None,
+                        help="CPU devices the episodes are split over on a machine without a GPU "
+                             "(default: one per core; codesign.cli.cpu_devices)")
     args = parser.parse_args(argv)
+    split_cpu(cores() if args.cpu_devices is None else args.cpu_devices)  # before jax starts
     if args.parent_pid is not None and not _die_with(args.parent_pid):
         return EXIT_STOPPED
 

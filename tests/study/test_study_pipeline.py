@@ -18,6 +18,7 @@ pytest.importorskip("jax")
 pytest.importorskip("optuna")
 
 from codesign.cli import app  # noqa: E402
+from codesign.cli.cpu_devices import FLAG  # noqa: E402
 from codesign.study import STAGE_NAMES, load_study, resume_study, run_study  # noqa: E402
 from codesign.study import state as study_state  # noqa: E402
 
@@ -297,9 +298,11 @@ def _two_task_spec(tmp_path: Path, policy: Path) -> Path:
     return spec_file
 
 
-def test_tasks_selected_in_parallel_processes_match_the_sequential_stage(smoke_study, tmp_path):
+def test_tasks_selected_in_parallel_processes_match_the_sequential_stage(smoke_study, tmp_path, monkeypatch):
     """--parallel-tasks: each task's selection in its own process, stopped at the time limit after
-    one round each and resumed, gives the sequential stage's trials and choices exactly."""
+    one round each and resumed, gives the sequential stage's trials and choices exactly (with one
+    CPU device per process, as in this one: split over cores, they agree to float rounding)."""
+    monkeypatch.setenv("XLA_FLAGS", f"{FLAG}=1")
     spec = load_study(_two_task_spec(tmp_path, smoke_study["dir"] / "policy"))
     whole = run_study(spec, tmp_path / "seq", say=lambda _: None, until="select")
     assert [o.status for o in whole.outcomes] == ["ran", "ran"]
