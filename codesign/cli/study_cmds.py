@@ -15,8 +15,9 @@ TIME_LIMIT_HELP = ("wall seconds for this run; then stop at the next training ch
                    "or stage, keep the work and exit 3 (resume continues)")
 TIME_LIMIT_EXIT = 3
 PARALLEL_HELP = ("select every task at once, each in its own process: a selection round is latency-bound "
-                 "(one process keeps neither a GPU nor 2 CPU cores busy), so the tasks' rounds overlap "
-                 "(same results as without)")
+                 "(one process keeps neither a GPU nor 2 CPU cores busy), so the tasks' rounds overlap; "
+                 "on a CPU each splits its rounds over every core (the same results as without, to float "
+                 "rounding)")
 
 
 def _time_limit(seconds: Optional[float]) -> Optional[float]:

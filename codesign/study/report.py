@@ -53,30 +53,49 @@ def _fmt(v: Any, fmt: str = "{:.2f}") -> str:
 # ----- figures ------------------------------------------------------------------------------
 
 
-def history_png(summary: dict, path: Path) -> None:
-    """Objective per trial (penalised trials marked) and the best value so far."""
+def value_range(values: list[float], margin: float = 0.05) -> tuple[float, float]:
+    """Axis limits around `values` with `margin` of their span either side (a span of 1 % of the
+    value when they are all equal)."""
+    lo, hi = min(values), max(values)
+    pad = margin * ((hi - lo) or 0.01 * abs(hi) or 1.0)
+    return lo - pad, hi + pad
+
+
+def history_png(summary: dict, path: Path) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Top: the objective per trial and the best so far, scaled to the designs that walked (a
+    penalised trial is drawn at the top edge, so one fall does not flatten the other 999); bottom:
+    the best so far alone, scaled to its range after the first tenth of the trials, where TPE's late
+    gains show. Returns the two panels' y ranges."""
     plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(6.0, 3.4))
-    done = [t for t in summary["trials"] if t["state"] == "COMPLETE" and t["value"] is not None]
+    fig, (ax, zoom) = plt.subplots(2, 1, figsize=(6.0, 4.6), sharex=True, height_ratios=(3, 2))
+    done = sorted((t for t in summary["trials"] if t["state"] == "COMPLETE" and t["value"] is not None),
+                  key=lambda t: t["number"])
     good = [t for t in done if not t["failed"]]
     bad = [t for t in done if t["failed"]]
     if good:
-        ax.scatter([t["number"] for t in good], [t["value"] for t in good], s=18, color="#2c7bb6",
-                   label="trial CoT", zorder=3)
-    if bad:
-        ax.scatter([t["number"] for t in bad], [t["value"] for t in bad], s=22, marker="x", color="#d7191c",
-                   label=f"failed (penalty {summary['penalty']:g})", zorder=3)
+        ax.scatter([t["number"] for t in good], [t["value"] for t in good], s=8, alpha=0.6, color="#2c7bb6",
+                   linewidths=0, label="trial CoT", zorder=3)
+        lo, hi = value_range([t["value"] for t in good])
+        ax.set_ylim(lo, hi)
+        if bad:
+            ax.scatter([t["number"] for t in bad], [hi] * len(bad), s=26, marker="x", color="#d7191c", clip_on=False,
+                       label=f"fell: penalty {summary['penalty']:g} (drawn at the top edge)", zorder=5)
     if done:
-        order = sorted(done, key=lambda t: t["number"])
-        best = np.minimum.accumulate([t["value"] for t in order])
-        ax.step([t["number"] for t in order], best, where="post", color="black", linewidth=1.2,
-                label="best so far")
-    ax.set_xlabel("trial")
+        numbers = [t["number"] for t in done]
+        best = np.minimum.accumulate([t["value"] for t in done])
+        for a in (ax, zoom):
+            a.step(numbers, best, where="post", color="black", linewidth=1.4, label="best so far", zorder=4)
+        late = best[len(best) // 10:]  # from the first tenth of the trials on (the start-up's plunge above)
+        walked = late[late < summary["penalty"]]
+        zoom.set_ylim(*value_range(list(walked if len(walked) else late), margin=0.08))
+    zoom.set_xlabel("trial")
     ax.set_ylabel("CoT [J/m]")
+    zoom.set_ylabel("best CoT [J/m]")
     ax.set_title(f"{summary['task']}: optimisation history ({summary['n_complete']} trials)", fontsize=9)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="upper right")
     fig.savefig(path, dpi=120, bbox_inches="tight")
     plt.close(fig)
+    return ax.get_ylim(), zoom.get_ylim()
 
 
 def importance_png(db: Path, study_name: str, path: Path) -> str:
