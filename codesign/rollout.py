@@ -7,7 +7,7 @@ key (only the bank row differs) and the command schedule is imposed on all of th
 With several local devices (GPUs, or CPU devices made with XLA's
 `--xla_force_host_platform_device_count`: `codesign.cli.cpu_devices`) and a batch they divide,
 each device runs the whole episode for its own share of the designs, with no communication between
-them. On a 2-core CPU that runs 20 designs 2.2x faster than one device (docs/selection.md). A
+them. On a 2-core CPU that runs 20 designs 2.1x faster than one device (docs/selection.md). A
 design's result then differs from the one-device run by float rounding only, by as much as
 changing the batch size does (up to 1.7 % of CoT over a 1500-step task-2 episode, either way).
 """

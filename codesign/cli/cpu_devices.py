@@ -2,7 +2,7 @@
 
 JAX gives a CPU one device, and an MJX episode of a round of designs keeps about one core of it
 busy. XLA's `--xla_force_host_platform_device_count=N` makes N CPU devices instead, and
-`codesign.rollout` then splits each batch of designs over them (2.2x on 2 cores for 20 designs,
+`codesign.rollout` then splits each batch of designs over them (2.1x on 2 cores for 20 designs,
 docs/selection.md). XLA reads the flag when JAX starts its CPU backend, so it is set first thing.
 Only for processes that do not train: PPO spreads over every local device (`num_devices = 0`),
 and N CPU devices would change what batch sizes its config allows. A GPU machine is unaffected:
