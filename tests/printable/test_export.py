@@ -69,17 +69,18 @@ def test_cli_refusals_write_nothing(tmp_path, args, message):
 def test_malformed_toml_unwritable_and_non_empty_outputs(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("[design\n")
+    said = lambda r: " ".join(r.output.split())  # noqa: E731  (the console wraps long paths)
     r = runner.invoke(app, ["export", "--design", str(bad), "--out", str(tmp_path / "o")])
-    assert r.exit_code == 2 and "malformed TOML" in r.output
+    assert r.exit_code == 2 and "malformed TOML" in said(r)
     blocker = tmp_path / "file"
     blocker.write_text("x")
     r = runner.invoke(app, ["export", "--design", "d1n", "--out", str(blocker / "sub")])
-    assert r.exit_code == 2 and "is a file" in r.output
+    assert r.exit_code == 2 and "is a file, not a directory" in said(r)
     full = tmp_path / "full"
     full.mkdir()
     (full / "keep.txt").write_text("mine")
     r = runner.invoke(app, ["export", "--design", "d1n", "--out", str(full)])
-    assert r.exit_code == 2 and "--force" in r.output
+    assert r.exit_code == 2 and "--force" in said(r)
     assert [p.name for p in full.iterdir()] == ["keep.txt"]
 
 

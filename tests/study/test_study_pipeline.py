@@ -145,7 +145,7 @@ def test_another_spec_version_or_robot_spec_is_refused(smoke_study, tmp_path, mo
     r = runner.invoke(app, ["study", "run", str(_other_spec(tmp_path, seed="1")), "--out", str(root)])
     assert r.exit_code == 2
     assert "holds another study (seed: 0 there, 1 here)" in flat(r.output)
-    assert "dogger study resume" in r.output
+    assert "dogger study resume" in flat(r.output)
     # an edited copy of the folder's own study file is another study too
     copy = tmp_path / "copy"
     shutil.copytree(root, copy)
