@@ -241,7 +241,8 @@ class Runtime:
                                    self.standing, self.action)
         self.history = (ob.fill_history(np, step, self.config.observation.history) if self.history is None
                         else ob.push_history(np, self.history, step))
-        elapsed = now - (self.t_start or now)
+        # a start time of 0.0 is a time (the simulated clock starts there): test for None, not falsy
+        elapsed = now - (now if self.t_start is None else self.t_start)
         ramp = self.config.control.stand_up_s
         if elapsed < ramp:
             alpha = elapsed / ramp

@@ -87,6 +87,26 @@ def test_action_scaling_clipping_and_spring_feedforward(rig, kit):
     assert tau_s == pytest.approx(5.7475, abs=1e-3)
 
 
+def test_default_stand_up_ramp_ends_on_a_clock_that_starts_at_zero(rig, kit):
+    """The default 2 s ramp (what `dogger bundle` writes) hands over to the policy on a SimClock that
+    starts at 0.0; a start time of 0 once read as "not started" and the policy never ran."""
+    calls = []
+
+    def policy(obs):
+        calls.append(obs)
+        return np.full(12, 0.1)
+
+    runtime, setup = rig(policy=policy, control={"stand_up_s": 2.0})
+    assert setup.clock.now() == 0.0
+    runtime.run(1.9, shutdown=False)
+    assert calls == []  # still ramping
+    runtime.run(0.5, shutdown=False)
+    assert 20 <= len(calls) <= 26  # the policy runs from t = 2 s at 50 Hz
+    standing, scale = np.array(kit.standing), np.array([0.4, 0.5, 1.2] * 4)
+    got = np.array([m.command.position for m in setup.emulator.all_motors()])
+    assert np.allclose(got, standing + 0.1 * scale, atol=4e-4)
+
+
 def test_motor_sign_and_zero_offset(rig, kit):
     sign = [1.0, -1.0, -1.0] * 2 + [-1.0, 1.0, 1.0] * 2
     offset = [0.0, 0.3, -0.2] * 4
