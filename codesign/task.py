@@ -34,7 +34,7 @@ import numpy as np
 # The policy's training command bounds (Tab. VII): vx, vy in m/s, yaw rate in rad/s.
 COMMAND_BOUNDS: dict[str, tuple[float, float]] = {"vx": (-0.6, 0.6), "vy": (-0.8, 0.6), "yaw": (-1.0, 1.0)}
 COMMAND_FIELDS = ("vx", "vy", "yaw")
-BUILTIN_TASKS = ("task1", "task2")
+BUILTIN_TASKS = ("task1", "task2", "task2_eval")
 _RANGES: dict[str, tuple[float, float]] = {
     "control_dt": (1e-4, 0.1),
     "payload_kg": (0.0, 5.0),
@@ -103,6 +103,9 @@ class Task:
       segments, repeat: an explicit schedule, played once or repeated; or None.
       random_commands: a schedule drawn from the seed; or None.
       disturbances: pushes and noise.
+      evaluation: the task that evaluates this task's designs after selection (a built-in name or a
+        path), or None to evaluate on this task itself. The thesis selects for task 2 on a 300 s
+        random-command episode and evaluates on a 2-minute sequence of 16 chosen commands.
       source: the file the task came from.
     """
 
@@ -117,6 +120,7 @@ class Task:
     repeat: bool
     random_commands: RandomCommands | None
     disturbances: Disturbances
+    evaluation: str | None = None
     source: str = ""
 
     @property
@@ -171,7 +175,7 @@ def _random_schedule(spec: RandomCommands, steps: int, seed: int) -> np.ndarray:
 
 
 def load_task(name_or_path: str | Path) -> Task:
-    """A built-in task by name ("task1", "task2") or a task TOML file by path.
+    """A built-in task by name ("task1", "task2", "task2_eval") or a task TOML file by path.
 
     Raises:
       TaskError: unknown name, unreadable file, malformed TOML or a schema violation.
@@ -295,6 +299,7 @@ class _Schema:
             "penalty",
             "commands",
             "disturbances",
+            "evaluation",
         )
         self.table(data, (), top, required=("name", "episode_steps", "control_dt", "penalty", "commands"))
         steps = self.integer(data["episode_steps"], ("episode_steps",), 1)
@@ -312,8 +317,24 @@ class _Schema:
             repeat=repeat,
             random_commands=random_commands,
             disturbances=self.disturbances(data.get("disturbances", {})),
+            evaluation=self.evaluation(data.get("evaluation")),
             source=self.source,
         )
+
+    def evaluation(self, value: Any) -> str | None:
+        """A built-in task name or a task file (relative to this task's file), or None."""
+        if value is None:
+            return None
+        ref = self.text(value, ("evaluation",), nonempty=True).strip()
+        if ref in BUILTIN_TASKS:
+            return ref
+        path = Path(ref)
+        if not path.is_absolute() and self.source and Path(self.source).parent != Path("codesign/tasks"):
+            path = Path(self.source).parent / path
+        if path.suffix != ".toml" or not path.is_file():
+            raise self.fail(("evaluation",), f"= {ref!r} is neither a built-in task "
+                            f"({', '.join(BUILTIN_TASKS)}) nor an existing .toml task file")
+        return str(path)
 
     def commands(
         self, data: Any, steps: int, dt: float

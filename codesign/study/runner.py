@@ -78,6 +78,7 @@ class Context:
         self.spec, self.folder, self.root = spec, folder, folder.root
         self.parallel_tasks = parallel_tasks  # the select stage runs each task in its own process
         self.tasks = spec.load_tasks()
+        self.evaluation_tasks = dict(zip((t.name for t in self.tasks), spec.load_evaluation_tasks(), strict=True))
         self.say = say
         self._hook = hook
         self.deadline = deadline  # time.monotonic() at which to stop, or None
@@ -187,30 +188,35 @@ def stage_evaluate(ctx: Context, work: Path) -> dict[str, Any]:
     spec = ctx.spec
     selected = ctx.selected()
     out: dict[str, Any] = {}
-    for task in ctx.tasks:
-        labels = [lab for lab, _ in spec.designs_to_compare] + [selected_label(task.name)]
-        vectors = [list(v) for _, v in spec.designs_to_compare] + [selected[task.name]["best_design"]]
+    for selected_on in ctx.tasks:
+        # a task may name another for its evaluation (task 2: selected on 300 s of random commands,
+        # evaluated on the 2-minute sequence of 16 commands, as in the thesis); files stay per task
+        task = ctx.evaluation_tasks[selected_on.name]
+        name = selected_on.name
+        labels = [lab for lab, _ in spec.designs_to_compare] + [selected_label(name)]
+        vectors = [list(v) for _, v in spec.designs_to_compare] + [selected[name]["best_design"]]
         results, vx = ctx.evaluator(task).run(np.array(vectors), spec.seed)
         by_label = dict(zip(labels, results, strict=True))
-        title = f"{task.name}: simulation, seed {spec.seed}, {task.episode_steps} steps"
+        on = "" if task is selected_on else f" on {task.name}"
+        title = f"{name}: simulation{on}, seed {spec.seed}, {task.episode_steps} steps"
         table = comparison_table(by_label, baseline=spec.baseline, title=title)
         rows = [{k: (finite_or_none(v) if isinstance(v, float) else v) for k, v in r.items()} for r in table.rows]
         data = {
-            "task": task.name, "seed": spec.seed, "episode_steps": task.episode_steps,
+            "task": name, "evaluation_task": task.name, "seed": spec.seed, "episode_steps": task.episode_steps,
             "baseline": spec.baseline, "title": table.title,
             "designs": {lab: {"vector": vec, **res.as_attrs(), "failed": res.failed}
                         for lab, vec, res in zip(labels, vectors, results, strict=True)},
             "rows": rows,
-            "selected": {"label": selected_label(task.name),
-                         "cot_in_select": selected[task.name]["best_value"]},
+            "selected": {"label": selected_label(name),
+                         "cot_in_select": selected[name]["best_value"]},
         }
-        state.write_json(work / f"{task.name}.json", data)
-        (work / f"{task.name}_comparison.csv").write_text(table.to_csv())
-        (work / f"{task.name}_comparison.md").write_text(f"# {table.title}\n\n" + table.to_markdown())
-        np.savez(work / f"{task.name}_tracking.npz", forward_velocity=vx, commands=task.commands(spec.seed),
+        state.write_json(work / f"{name}.json", data)
+        (work / f"{name}_comparison.csv").write_text(table.to_csv())
+        (work / f"{name}_comparison.md").write_text(f"# {table.title}\n\n" + table.to_markdown())
+        np.savez(work / f"{name}_tracking.npz", forward_velocity=vx, commands=task.commands(spec.seed),
                  labels=np.array(labels), dt=np.array(task.control_dt))
-        out[task.name] = {lab: r["cot_change_pct"] for lab, r in zip(labels, rows, strict=True)}
-        ctx.say(f"  evaluate {task.name}: " + ", ".join(
+        out[name] = {lab: r["cot_change_pct"] for lab, r in zip(labels, rows, strict=True)}
+        ctx.say(f"  evaluate {name}{on}: " + ", ".join(
             f"{r['design']} CoT {r['cot']:.2f}" if r["cot"] is not None else f"{r['design']} CoT —"
             for r in rows))
     return out

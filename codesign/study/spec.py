@@ -92,6 +92,7 @@ class StudySpec:
     ppo: dict = dataclasses.field(default_factory=dict, hash=False)
     env: dict = dataclasses.field(default_factory=dict, hash=False)
     task_digests: tuple[str, ...] = ()
+    evaluation_digests: tuple[str, ...] = ()
     source: str = dataclasses.field(default="<study>", compare=False)
 
     @property
@@ -107,6 +108,7 @@ class StudySpec:
         return {
             "name": self.name, "preset": self.preset, "policy": self.policy, "seed": self.seed,
             "tasks": list(self.task_names), "task_digests": list(self.task_digests),
+            "evaluation_digests": list(self.evaluation_digests),
             "trials": self.trials, "batch": self.batch, "startup_trials": self.startup_trials,
             "episode_steps": self.episode_steps, "train_steps": self.train_steps,
             "designs_to_compare": [[label, list(v)] for label, v in self.designs_to_compare],
@@ -119,6 +121,11 @@ class StudySpec:
     def load_tasks(self) -> list:
         """The tasks, with `episode_steps` applied."""
         return [_load_task(ref, self.episode_steps, self.seed, self.source)[0] for ref in self.tasks]
+
+    def load_evaluation_tasks(self) -> list:
+        """Per task, the task its designs are evaluated on after selection (its `evaluation`, or
+        itself), with `episode_steps` applied."""
+        return [_evaluation_task(t, self.episode_steps, self.seed, self.source) for t in self.load_tasks()]
 
     def training_overrides(self) -> dict[str, Any] | None:
         return {"num_timesteps": self.train_steps} if self.train_steps is not None else None
@@ -214,6 +221,15 @@ def _load_task(ref: str, episode_steps: int | None, seed: int, source: str):
             f"task {task.name!r} ({len(commands)} steps, commands.repeat = false); "
             f"allowed: <= {len(commands)}")
     return shortened, task
+
+
+def _evaluation_task(task, episode_steps: int | None, seed: int, source: str):
+    """The task that evaluates `task`'s designs (named by its `evaluation`), named after `task` so that
+    the study's files stay per task; `task` itself when it names none."""
+    if task.evaluation is None:
+        return task
+    evaluation, _ = _load_task(task.evaluation, episode_steps, seed, source)
+    return evaluation
 
 
 def _check_policy(policy: str, chk: _Checker) -> str:
@@ -338,7 +354,9 @@ def parse_study(text: str, *, source: str = "<study>", base: Path | None = None)
         name=name, preset=preset, policy=policy, seed=seed, tasks=tuple(refs), task_names=tuple(names),
         trials=trials, batch=batch, startup_trials=startup, episode_steps=episode_steps,
         train_steps=train_steps, designs_to_compare=compare, ppo=dict(tables.get("ppo", {})),
-        env=dict(tables.get("env", {})), task_digests=tuple(t.digest() for t, _ in tasks), source=source)
+        env=dict(tables.get("env", {})), task_digests=tuple(t.digest() for t, _ in tasks),
+        evaluation_digests=tuple(_evaluation_task(t, episode_steps, seed, source).digest() for t, _ in tasks),
+        source=source)
 
 
 def _designs(texts: list[str], chk: _Checker) -> tuple[tuple[str, tuple[float, ...]], ...]:

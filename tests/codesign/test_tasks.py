@@ -65,6 +65,36 @@ def test_task2_payload_random_commands():
     assert not np.array_equal(c, t.commands(8))
 
 
+def test_task2_is_evaluated_on_16_chosen_commands_over_two_minutes():
+    """Sec. IV-B / App. F: selection on 300 s of random commands, evaluation on 16 selected commands
+    of varying durations, 2 minutes in all, one of them sideways to the left at 0.25 m/s (Fig. 8)."""
+    assert load_task("task2").evaluation == "task2_eval"
+    e = load_task("task2_eval")
+    assert (e.episode_steps, e.control_dt, e.payload_kg, e.repeat) == (6000, 0.02, 2.0, False)
+    assert e.duration_s == pytest.approx(120.0) and len(e.segments) == 16
+    assert len({(s.vx, s.vy, s.yaw) for s in e.segments}) == 16  # 16 different commands
+    assert len({s.duration_s for s in e.segments}) > 1  # of varying durations
+    assert any((s.vx, s.vy, s.yaw) == (0.0, 0.25, 0.0) for s in e.segments)  # left, 0.25 m/s
+    c = e.commands(0)
+    np.testing.assert_array_equal(c, e.commands(99))  # the same sequence for every seed
+    for i, f in enumerate(("vx", "vy", "yaw")):
+        lo, hi = COMMAND_BOUNDS[f]
+        assert lo <= c[:, i].min() and c[:, i].max() <= hi
+    # every planar direction is asked for: forward, back, left, right
+    assert c[:, 0].max() > 0 and c[:, 0].min() < 0 and c[:, 1].max() > 0 and c[:, 1].min() < 0
+    assert e.evaluation is None and e.digest() != load_task("task2").digest()
+
+
+def test_evaluation_must_name_a_task(tmp_path):
+    path = tmp_path / "mine.toml"
+    path.write_text('evaluation = "no_such_task"\n' + VALID)
+    with pytest.raises(TaskError, match=r"evaluation.*neither a built-in task"):
+        load_task(path)
+    (tmp_path / "other.toml").write_text(VALID.replace('"mine"', '"other"'))
+    path.write_text('evaluation = "other.toml"\n' + VALID)
+    assert load_task(path).evaluation == str(tmp_path / "other.toml")  # relative to the task file
+
+
 def test_custom_file_and_digest(tmp_path):
     path = tmp_path / "mine.toml"
     path.write_text(VALID)
