@@ -193,8 +193,10 @@ def stage_evaluate(ctx: Context, work: Path) -> dict[str, Any]:
         # evaluated on the 2-minute sequence of 16 commands, as in the thesis); files stay per task
         task = ctx.evaluation_tasks[selected_on.name]
         name = selected_on.name
-        labels = [lab for lab, _ in spec.designs_to_compare] + [selected_label(name)]
-        vectors = [list(v) for _, v in spec.designs_to_compare] + [selected[name]["best_design"]]
+        # the other tasks' picks too: the cross-validation of Sec. IV-C (is each pick best at its own task?)
+        picks = [name] + [t.name for t in ctx.tasks if t.name != name]
+        labels = [lab for lab, _ in spec.designs_to_compare] + [selected_label(p) for p in picks]
+        vectors = [list(v) for _, v in spec.designs_to_compare] + [selected[p]["best_design"] for p in picks]
         results, vx = ctx.evaluator(task).run(np.array(vectors), spec.seed)
         by_label = dict(zip(labels, results, strict=True))
         on = "" if task is selected_on else f" on {task.name}"
@@ -209,6 +211,7 @@ def stage_evaluate(ctx: Context, work: Path) -> dict[str, Any]:
             "rows": rows,
             "selected": {"label": selected_label(name),
                          "cot_in_select": selected[name]["best_value"]},
+            "cross_validation": _cross_validation(name, picks, by_label),
         }
         state.write_json(work / f"{name}.json", data)
         (work / f"{name}_comparison.csv").write_text(table.to_csv())
@@ -219,7 +222,21 @@ def stage_evaluate(ctx: Context, work: Path) -> dict[str, Any]:
         ctx.say(f"  evaluate {name}{on}: " + ", ".join(
             f"{r['design']} CoT {r['cot']:.2f}" if r["cot"] is not None else f"{r['design']} CoT —"
             for r in rows))
+        cross = data["cross_validation"]
+        ctx.say(f"  {name}: lowest CoT {cross['best_design']}"
+                + ("" if cross["own_pick_is_best"] else f" (not this task's pick {selected_label(name)})"))
     return out
+
+
+def _cross_validation(task: str, picks: list[str], by_label: dict) -> dict[str, Any]:
+    """Each task's pick on `task`: its CoT, and whether `task`'s own pick has the lowest CoT of all the
+    designs evaluated (the thesis's question in Sec. IV-C)."""
+    cots = {lab: (None if r.failed else finite_or_none(float(r.cot))) for lab, r in by_label.items()}
+    walked = {lab: c for lab, c in cots.items() if c is not None}
+    best = min(walked, key=walked.__getitem__) if walked else None
+    own = selected_label(task)
+    return {"picks": {selected_label(p): cots[selected_label(p)] for p in picks},
+            "best_design": best, "own_pick_is_best": best == own}
 
 
 def _design(vector: list[float]):

@@ -173,3 +173,20 @@ def test_padded_evaluator_keeps_one_batch_size():
     assert seen == [4, 4]  # 6 designs: a full batch and a padded one
     assert [r.cot for r in results] == pytest.approx(designs[:, 0]) and vx.shape == (6, 3)
     assert ev(designs[:1], 0)[0].cot == pytest.approx(0.7) and seen[-1] == 4
+
+
+def test_cross_validation_says_whether_each_pick_is_best_at_its_own_task():
+    from types import SimpleNamespace
+
+    from codesign.study.runner import _cross_validation
+
+    def res(cot, failed=False):
+        return SimpleNamespace(cot=cot, failed=failed)
+
+    own = _cross_validation("task1", ["task1", "task2"],
+                            {"d1n": res(120.0), "task1*": res(80.0), "task2*": res(95.0)})
+    assert own == {"picks": {"task1*": 80.0, "task2*": 95.0}, "best_design": "task1*", "own_pick_is_best": True}
+    other = _cross_validation("task2", ["task2", "task1"],
+                              {"d1n": res(104.0), "task2*": res(1000.0, failed=True), "task1*": res(70.0)})
+    assert other["best_design"] == "task1*" and not other["own_pick_is_best"]
+    assert other["picks"]["task2*"] is None  # a fall has no CoT to compare
