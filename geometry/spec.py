@@ -20,6 +20,8 @@ from geometry.errors import SpecError
 
 MM = 1e-3
 G = 1e-3
+# Bodies a bought part can sit on (robot_spec.toml, [[masses]]).
+MASS_BODIES = ("torso", "torso_at_hips", "hip", "thigh")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -27,7 +29,7 @@ class MassItem:
     """A bought (non-printed) part: its mass is weighed or from a datasheet, its inertia a box."""
 
     name: str
-    body: str  # torso | hip | thigh
+    body: str  # one of MASS_BODIES
     mass_kg: float
     count: int
     pos_m: tuple[float, float, float]
@@ -149,8 +151,10 @@ def parse_spec(text: str, *, source: str = "robot_spec.toml") -> RobotSpec:
     for i, item in enumerate(raw["masses"]):
         where = f"masses[{i}]"
         body_name = _get(item, "body", str, where)
-        if body_name not in ("torso", "hip", "thigh"):
-            raise SpecError(f"{source}: {where}.body = {body_name!r}; allowed: torso, hip, thigh")
+        if body_name not in MASS_BODIES:
+            raise SpecError(f"{source}: {where}.body = {body_name!r}; allowed: {', '.join(MASS_BODIES)}")
+        if body_name in ("torso_at_hips", "hip", "thigh") and _get(item, "count", int, where) != 4:
+            raise SpecError(f"{source}: {where}.count must be 4 for body {body_name!r} (one per leg)")
         masses.append(MassItem(
             name=_get(item, "name", str, where),
             body=body_name,

@@ -26,8 +26,15 @@ TIMESTEP = 0.004
 SOLVER_ITERATIONS = 2  # FINDINGS.md: closed chains in MJX need 2 Newton iterations to stay stable
 LS_ITERATIONS = 4
 LOOP_SOLREF = (2 * TIMESTEP, 1.0)
-LOOP_SOLIMP = (0.995, 0.9999, 0.001, 0.5, 2.0)
-FOOT_SOLREF = (2 * TIMESTEP, 1.0)  # stiff TPU pad: ~1 mm sink under the robot's weight
+# Impedance 0.9999 from 0.1 mm of loop error on: with a 1 mm width the knee drive of a spring-less
+# design opened 0.6 mm under its static knee torque and the robot stood 6 mm below its design height.
+LOOP_SOLIMP = (0.995, 0.9999, 0.0001, 0.5, 2.0)
+FOOT_SOLREF = (2 * TIMESTEP, 1.0)  # stiff TPU pad: ~1.6 mm sink under the robot's weight (measured)
+FOOT_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)  # MuJoCo's default (0.9, 0.95) sank 2.5-2.7 mm
+# Joint limits as hard as the loops: with MuJoCo's default (0.02 s, soft impedance) a 12 N·m knee
+# motor pushes the light passive knee hinge ~0.3 rad past its range (docs/model.md, "Knee stops").
+LIMIT_SOLREF = (2 * TIMESTEP, 1.0)
+LIMIT_SOLIMP = LOOP_SOLIMP
 PASSIVE_DAMPING = 0.01
 FOOT_FRICTION = (1.0, 0.02, 0.01)
 
@@ -67,6 +74,8 @@ def _hinge(body, name: str, rng: tuple[float, float] | None, spec: RobotSpec, ac
     if rng is not None:
         j.range = list(rng)
         j.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+        j.solref_limit = list(LIMIT_SOLREF)
+        j.solimp_limit = list(LIMIT_SOLIMP)
     if actuated:
         j.armature = spec.armature
         j.damping = [float(spec.actuator["joint_damping"]), 0.0, 0.0]
@@ -105,7 +114,7 @@ def _leg(spec_m: mujoco.MjSpec, torso, leg: str, p: ModelParams, spec: RobotSpec
     foot.add_geom(name=names.foot_geom(leg), type=mujoco.mjtGeom.mjGEOM_SPHERE,
                   size=[spec.foot_radius, 0, 0], pos=p.geom_pos[names.foot_geom(leg)][0].tolist(),
                   contype=1, conaffinity=0, condim=3, friction=list(FOOT_FRICTION), group=3,
-                  solref=list(FOOT_SOLREF),
+                  solref=list(FOOT_SOLREF), solimp=list(FOOT_SOLIMP),
                   rgba=[0.1, 0.1, 0.1, 1])
     foot.add_site(name=names.foot_site(leg), pos=p.site_pos[names.foot_site(leg)][0].tolist(),
                   size=[0.005, 0, 0])
@@ -121,7 +130,10 @@ def _leg(spec_m: mujoco.MjSpec, torso, leg: str, p: ModelParams, spec: RobotSpec
 
     rod = crank.add_body(name=b("knee_rod"), pos=p.body_pos[b("knee_rod")][0].tolist())
     _set_inertial(rod, p, b("knee_rod"))
-    _hinge(rod, names.joint(leg, "knee_rod"), None, spec, False)
+    # The knee flexion stop twice: on the knee hinge and on the drive's rod (rod–crank angle = knee
+    # flexion), so the knee motor meets the stop in its own chain and cannot turn the crank past the
+    # drive's dead points while the knee hinge sits at its limit.
+    _hinge(rod, names.joint(leg, "knee_rod"), (lo, hi), spec, False)
     _visual_capsule(rod, f"{leg}_knee_rod_visual", p, drive_rgba)
 
     for loop, body1, body2 in (("knee_drive", "knee_rod", "shank"), ("pantograph", "parallel_bar", "foot")):
@@ -203,7 +215,9 @@ PAYLOAD_HALF_Z = 0.03
 
 
 def _home_key(m: mujoco.MjSpec, p: ModelParams, spec: RobotSpec) -> None:
-    """The standing pose, with targets trimmed by the static load so the robot stands at its height."""
+    """The standing pose; its targets are trimmed by the static load and carry the knee springs'
+    feed-forward (ctrl = q_stand + (τ_static + τ_ff) / Kp, as the robot commands), so every design
+    stands at its design height."""
     model = m.compile()
     qpos = np.zeros(model.nq)
     qpos[0:3] = [0.0, 0.0, float(p.home_height[0])]
@@ -211,7 +225,7 @@ def _home_key(m: mujoco.MjSpec, p: ModelParams, spec: RobotSpec) -> None:
     for name, value in p.home_joint.items():
         qpos[model.jnt_qposadr[model.joint(name).id]] = value[0]
     kp = np.tile(spec.kp(), 4)
-    ctrl = p.standing_motor[0] + p.static_torque[0] / kp
+    ctrl = p.standing_motor[0] + p.home_torque[0] / kp
     m.add_key(name=names.HOME_KEY, qpos=qpos.tolist(), ctrl=ctrl.tolist())
 
 

@@ -81,7 +81,7 @@ def explicit_fields(m: mujoco.MjModel, p: ModelParams) -> dict[str, np.ndarray]:
     out["qpos0"][:, z] = out["qpos_spring"][:, z] = out["key_qpos"][:, 0, z] = p.home_height
     for name, value in p.home_joint.items():
         out["key_qpos"][:, 0, m.jnt_qposadr[m.joint(name).id]] = value
-    out["key_ctrl"][:, 0] = p.standing_motor + p.static_torque / m.actuator_gainprm[:, 0]
+    out["key_ctrl"][:, 0] = p.standing_motor + p.home_torque / m.actuator_gainprm[:, 0]
     return out
 
 

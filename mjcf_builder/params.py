@@ -17,6 +17,7 @@ from geometry.kinematics import LegLengths, direction, standing_pose
 from geometry.parts import BatchParts, batch_parts
 from geometry.spec import RobotSpec, default_spec
 from mjcf_builder import names
+from robot.spring import spring_feedforward
 
 # Leg-local lateral offsets (m, positive = outward) of the bodies that run beside the thigh/shank plane.
 BAR_Y = 0.008
@@ -46,6 +47,13 @@ class ModelParams:
     home_height: np.ndarray  # torso z (N,)
     standing_motor: np.ndarray  # (N, 12) standing targets, actuator order
     static_torque: np.ndarray  # (N, 12) motor torques that hold the standing pose (feet loaded equally)
+    spring_torque: np.ndarray  # (N, 12) the knee springs' feed-forward at the standing pose (robot.spring)
+
+    @property
+    def home_torque(self) -> np.ndarray:
+        """(N, 12) motor torques of the `home` keyframe: the static load plus the spring feed-forward
+        the robot adds to its PD torque (so the spring does not lift a standing spring design)."""
+        return self.static_torque + self.spring_torque
 
 
 # ----- raw-moment arithmetic over a batch ----------------------------------------------------------
@@ -187,6 +195,11 @@ def body_moments(bp: BatchParts, spec: RobotSpec | None = None, payload_kg: floa
     n = len(bp.designs)
     L = LegLengths.of_vectors(bp.designs, spec)
     torso_items = [_box(i.mass_kg, i.size_m, i.pos_m, n) for i in spec.masses if i.body == "torso"]
+    for leg in names.LEGS:  # items on the torso at each hip axis (the abduction motors)
+        sx, sy = names.LEG_SIGNS[leg]
+        axis = np.array([sx * spec.hip_x, sy * spec.hip_y, spec.hip_z])
+        torso_items += [_box(i.mass_kg, i.size_m, axis + np.array([sx, sy, 1.0]) * i.pos_m, n)
+                        for i in spec.masses if i.body == "torso_at_hips"]
     out = {names.TORSO: _add(*torso_items)}
     for leg in names.LEGS:
         for part, m in _leg_bodies(bp, spec, leg, L).items():
@@ -242,8 +255,9 @@ def model_params(designs: np.ndarray, spec: RobotSpec | None = None, payload_kg:
         standing[:, 3 * li + 2] = pose.knee_motor
     total_mass = sum(i.mass for i in inertial.values())
     static = static_motor_torque(L, pose, spec, total_mass * GRAVITY / 4.0)
+    feedforward = spring_feedforward(np, standing, bp.designs[:, 3], bp.designs[:, 4], c_s=spec.spring_stiffness)
     return ModelParams(n, body_pos, inertial, geom_pos, geom_size, site_pos, connect, spring, home,
-                       pose.hip_height - spec.hip_z, standing, static)
+                       pose.hip_height - spec.hip_z, standing, static, feedforward)
 
 
 GRAVITY = 9.81

@@ -32,7 +32,10 @@ def stand(design: Design, seconds: float = 4.0):
     m = compile_model(design)
     d = mujoco.MjData(m)
     mujoco.mj_resetDataKeyframe(m, d, m.key(names.HOME_KEY).id)
-    home, kp = d.ctrl.copy(), m.actuator_gainprm[:, 0]
+    kp = m.actuator_gainprm[:, 0]
+    standing = model_params(design.as_vector()[None]).standing_motor[0]
+    # the keyframe's targets carry the feed-forward at the standing pose; the controller's follows q
+    home = d.ctrl - spring_feedforward(np, standing, design.wheel_diameter_mm, design.spring_offset_mm) / kp
     worst_loop = 0.0
     for i in range(int(seconds / m.opt.timestep)):
         tau = spring_feedforward(np, motor_qpos(m, d), design.wheel_diameter_mm, design.spring_offset_mm)
