@@ -29,8 +29,8 @@ LOOP_SOLREF = (2 * TIMESTEP, 1.0)
 # Impedance 0.9999 from 0.1 mm of loop error on: with a 1 mm width the knee drive of a spring-less
 # design opened 0.6 mm under its static knee torque and the robot stood 6 mm below its design height.
 LOOP_SOLIMP = (0.995, 0.9999, 0.0001, 0.5, 2.0)
-FOOT_SOLREF = (2 * TIMESTEP, 1.0)  # stiff TPU pad: ~1.6 mm sink under the robot's weight (measured)
-FOOT_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)  # MuJoCo's default (0.9, 0.95) sank 2.5-2.7 mm
+FOOT_SOLREF = (2 * TIMESTEP, 1.0)  # stiff TPU pad: ~2 mm sink under the robot's weight (measured)
+FOOT_SOLIMP = (0.97, 0.995, 0.001, 0.5, 2.0)  # MuJoCo's default (0.9, 0.95) sank 2.5-2.7 mm
 # Joint limits as hard as the loops: with MuJoCo's default (0.02 s, soft impedance) a 12 N·m knee
 # motor pushes the light passive knee hinge ~0.3 rad past its range (docs/model.md, "Knee stops").
 LIMIT_SOLREF = (2 * TIMESTEP, 1.0)
@@ -39,6 +39,10 @@ PASSIVE_DAMPING = 0.01
 FOOT_FRICTION = (1.0, 0.02, 0.01)
 
 _HINGE = mujoco.mjtJoint.mjJNT_HINGE
+# Which robot geoms touch the floor. "all": feet, torso box, hip motor housings and link capsules (what
+# the written models and `robot sim` use: a fallen robot lies on the floor); "feet": the four foot
+# spheres only (the training env, which ends an episode before anything else can touch the floor).
+CONTACTS = ("all", "feet")
 
 
 def _options(spec: mujoco.MjSpec) -> None:
@@ -63,14 +67,22 @@ def _set_inertial(body, p: ModelParams, name: str) -> None:
     body.inertia = i.inertia[0].tolist()
 
 
-def _visual_capsule(body, name: str, p: ModelParams, rgba) -> None:
+def _floor_contact(collide: bool) -> dict:
+    """contype/conaffinity of a robot geom: it touches the floor (conaffinity 1) and nothing else."""
+    return {"contype": 1 if collide else 0, "conaffinity": 0}
+
+
+def _visual_capsule(body, name: str, p: ModelParams, rgba, collide: bool) -> None:
     body.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_CAPSULE, pos=p.geom_pos[name][0].tolist(),
-                  size=p.geom_size[name][0].tolist(), contype=0, conaffinity=0, group=2, rgba=rgba)
+                  size=p.geom_size[name][0].tolist(), group=2, rgba=rgba, condim=3, **_floor_contact(collide))
 
 
 def _hinge(body, name: str, rng: tuple[float, float] | None, spec: RobotSpec, actuated: bool,
-           axis=(0.0, 1.0, 0.0)):
-    j = body.add_joint(name=name, type=_HINGE, axis=list(axis))
+           p: ModelParams, axis=(0.0, 1.0, 0.0)):
+    """A hinge whose ref is its home angle: the body is written turned by it (`ModelParams.body_quat`),
+    so qpos0, the configuration a viewer opens, is the standing pose while q = 0 stays straight."""
+    j = body.add_joint(name=name, type=_HINGE, axis=list(axis), ref=float(p.home_joint[name][0]))
+    body.quat = p.body_quat[body.name][0].tolist()
     if rng is not None:
         j.range = list(rng)
         j.limited = mujoco.mjtLimited.mjLIMITED_TRUE
@@ -85,32 +97,32 @@ def _hinge(body, name: str, rng: tuple[float, float] | None, spec: RobotSpec, ac
     return j
 
 
-def _leg(spec_m: mujoco.MjSpec, torso, leg: str, p: ModelParams, spec: RobotSpec) -> None:
+def _leg(spec_m: mujoco.MjSpec, torso, leg: str, p: ModelParams, spec: RobotSpec, collide: bool) -> None:
     r = spec.joint_ranges
     b = lambda part: names.body(leg, part)  # noqa: E731
     link_rgba, drive_rgba = [0.85, 0.45, 0.15, 1], [0.3, 0.3, 0.35, 1]
     hip = torso.add_body(name=b("hip"), pos=p.body_pos[b("hip")][0].tolist())
     _set_inertial(hip, p, b("hip"))
-    _hinge(hip, names.joint(leg, "hip_abduction"), r["hip_abduction"], spec, True, axis=(1.0, 0.0, 0.0))
-    hip.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.04, 0.045, 0], quat=[0.7071068, 0.7071068, 0, 0],
-                 pos=[0, names.LEG_SIGNS[leg][1] * spec.leg_plane_y / 2, 0], contype=0, conaffinity=0,
-                 group=2, rgba=[0.15, 0.15, 0.15, 1])
+    _hinge(hip, names.joint(leg, "hip_abduction"), r["hip_abduction"], spec, True, p, axis=(1.0, 0.0, 0.0))
+    hip.add_geom(name=names.hip_geom(leg), type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.04, 0.045, 0],
+                 quat=[0.7071068, 0.7071068, 0, 0], pos=[0, names.LEG_SIGNS[leg][1] * spec.leg_plane_y / 2, 0],
+                 group=2, rgba=[0.15, 0.15, 0.15, 1], condim=3, **_floor_contact(collide))
 
     thigh = hip.add_body(name=b("thigh"), pos=p.body_pos[b("thigh")][0].tolist())
     _set_inertial(thigh, p, b("thigh"))
-    _hinge(thigh, names.joint(leg, "hip_pitch"), r["hip_pitch"], spec, True)
-    _visual_capsule(thigh, f"{leg}_thigh_visual", p, link_rgba)
+    _hinge(thigh, names.joint(leg, "hip_pitch"), r["hip_pitch"], spec, True, p)
+    _visual_capsule(thigh, f"{leg}_thigh_visual", p, link_rgba, collide)
 
     shank = thigh.add_body(name=b("shank"), pos=p.body_pos[b("shank")][0].tolist())
     _set_inertial(shank, p, b("shank"))
     lo, hi = r["knee_flexion"]
-    _hinge(shank, names.joint(leg, "knee"), (-hi, -lo), spec, False)
-    _visual_capsule(shank, f"{leg}_shank_visual", p, link_rgba)
+    _hinge(shank, names.joint(leg, "knee"), (-hi, -lo), spec, False, p)
+    _visual_capsule(shank, f"{leg}_shank_visual", p, link_rgba, collide)
 
     foot = shank.add_body(name=b("foot"), pos=p.body_pos[b("foot")][0].tolist())
     _set_inertial(foot, p, b("foot"))
-    _hinge(foot, names.joint(leg, "ankle"), None, spec, False)
-    _visual_capsule(foot, f"{leg}_foot_visual", p, link_rgba)
+    _hinge(foot, names.joint(leg, "ankle"), None, spec, False, p)
+    _visual_capsule(foot, f"{leg}_foot_visual", p, link_rgba, collide)
     foot.add_geom(name=names.foot_geom(leg), type=mujoco.mjtGeom.mjGEOM_SPHERE,
                   size=[spec.foot_radius, 0, 0], pos=p.geom_pos[names.foot_geom(leg)][0].tolist(),
                   contype=1, conaffinity=0, condim=3, friction=list(FOOT_FRICTION), group=3,
@@ -121,20 +133,20 @@ def _leg(spec_m: mujoco.MjSpec, torso, leg: str, p: ModelParams, spec: RobotSpec
 
     bar = thigh.add_body(name=b("parallel_bar"), pos=p.body_pos[b("parallel_bar")][0].tolist())
     _set_inertial(bar, p, b("parallel_bar"))
-    _hinge(bar, names.joint(leg, "parallel_bar"), None, spec, False)
-    _visual_capsule(bar, f"{leg}_parallel_bar_visual", p, drive_rgba)
+    _hinge(bar, names.joint(leg, "parallel_bar"), None, spec, False, p)
+    _visual_capsule(bar, f"{leg}_parallel_bar_visual", p, drive_rgba, collide)
 
     crank = hip.add_body(name=b("knee_crank"), pos=p.body_pos[b("knee_crank")][0].tolist())
     _set_inertial(crank, p, b("knee_crank"))
-    _hinge(crank, names.joint(leg, "knee_motor"), r["knee_motor"], spec, True)
+    _hinge(crank, names.joint(leg, "knee_motor"), r["knee_motor"], spec, True, p)
 
     rod = crank.add_body(name=b("knee_rod"), pos=p.body_pos[b("knee_rod")][0].tolist())
     _set_inertial(rod, p, b("knee_rod"))
     # The knee flexion stop twice: on the knee hinge and on the drive's rod (rod–crank angle = knee
     # flexion), so the knee motor meets the stop in its own chain and cannot turn the crank past the
     # drive's dead points while the knee hinge sits at its limit.
-    _hinge(rod, names.joint(leg, "knee_rod"), (lo, hi), spec, False)
-    _visual_capsule(rod, f"{leg}_knee_rod_visual", p, drive_rgba)
+    _hinge(rod, names.joint(leg, "knee_rod"), (lo, hi), spec, False, p)
+    _visual_capsule(rod, f"{leg}_knee_rod_visual", p, drive_rgba, collide)
 
     for loop, body1, body2 in (("knee_drive", "knee_rod", "shank"), ("pantograph", "parallel_bar", "foot")):
         eq = spec_m.add_equality(name=names.equality(leg, loop), type=mujoco.mjtEq.mjEQ_CONNECT,
@@ -184,8 +196,12 @@ def _sensors(spec_m: mujoco.MjSpec) -> None:
         s.objtype = mujoco.mjtObj.mjOBJ_SITE
 
 
-def build(design: Design, *, payload_kg: float = 0.0, spec: RobotSpec | None = None) -> mujoco.MjSpec:
-    """The MjSpec of `design` (robot only; `scene` adds floor and light)."""
+def build(design: Design, *, payload_kg: float = 0.0, spec: RobotSpec | None = None,
+          contacts: str = "all") -> mujoco.MjSpec:
+    """The MjSpec of `design` (robot only; `scene` adds floor and light); `contacts` in CONTACTS."""
+    if contacts not in CONTACTS:
+        raise ValueError(f"contacts = {contacts!r}; allowed: {', '.join(CONTACTS)}")
+    collide = contacts == "all"
     spec = spec or default_spec()
     payload_kg = check_payload(payload_kg)
     p = model_params(design.as_vector()[None], spec, payload_kg)
@@ -195,8 +211,8 @@ def build(design: Design, *, payload_kg: float = 0.0, spec: RobotSpec | None = N
     torso = m.worldbody.add_body(name=names.TORSO, pos=[0, 0, float(p.home_height[0])])
     torso.add_freejoint(name="root")
     _set_inertial(torso, p, names.TORSO)
-    torso.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[s / 2 for s in spec.torso_size], contype=0,
-                   conaffinity=0, group=2, rgba=[0.2, 0.25, 0.3, 1])
+    torso.add_geom(name=names.TORSO_GEOM, type=mujoco.mjtGeom.mjGEOM_BOX, size=[s / 2 for s in spec.torso_size],
+                   group=2, rgba=[0.2, 0.25, 0.3, 1], condim=3, **_floor_contact(collide))
     torso.add_site(name=names.IMU_SITE, pos=list(spec.imu_pos), size=[0.01, 0, 0])
     if payload_kg > 0:
         load = torso.add_body(name=names.PAYLOAD, pos=[0, 0, spec.torso_size[2] / 2 + PAYLOAD_HALF_Z])
@@ -204,7 +220,7 @@ def build(design: Design, *, payload_kg: float = 0.0, spec: RobotSpec | None = N
         load.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.08, 0.05, PAYLOAD_HALF_Z], contype=0,
                       conaffinity=0, group=2, rgba=[0.6, 0.6, 0.65, 1])
     for leg in names.LEGS:
-        _leg(m, torso, leg, p, spec)
+        _leg(m, torso, leg, p, spec, collide)
     _actuators(m, spec)
     _sensors(m)
     _home_key(m, p, spec)
@@ -229,11 +245,12 @@ def _home_key(m: mujoco.MjSpec, p: ModelParams, spec: RobotSpec) -> None:
     m.add_key(name=names.HOME_KEY, qpos=qpos.tolist(), ctrl=ctrl.tolist())
 
 
-def compile_model(design: Design, *, payload_kg: float = 0.0, scene: bool = True) -> mujoco.MjModel:
+def compile_model(design: Design, *, payload_kg: float = 0.0, scene: bool = True,
+                  contacts: str = "all") -> mujoco.MjModel:
     """Compiled MjModel of the design, on a floor when `scene` is true."""
     from mjcf_builder.scene import add_scene
 
-    m = build(design, payload_kg=payload_kg)
+    m = build(design, payload_kg=payload_kg, contacts=contacts)
     if scene:
         add_scene(m)
     return m.compile()

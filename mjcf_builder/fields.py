@@ -25,7 +25,7 @@ from mjcf_builder.params import ModelParams, TorsoRandomisation, check_payload, 
 
 # Set from model_params.
 EXPLICIT_FIELDS = (
-    "body_pos", "body_mass", "body_ipos", "body_iquat", "body_inertia", "geom_pos", "geom_size",
+    "body_pos", "body_quat", "body_mass", "body_ipos", "body_iquat", "body_inertia", "geom_pos", "geom_size",
     "geom_rbound", "geom_aabb", "site_pos", "eq_data", "tendon_stiffness", "tendon_lengthspring",
     "qpos0", "qpos_spring", "key_qpos", "key_ctrl",
 )
@@ -40,10 +40,15 @@ SIMULATION_FIELDS = tuple(f for f in EXPLICIT_FIELDS + DERIVED_FIELDS
                           if not f.startswith(("key_", "cam_", "light_")))
 
 
+# The training env's contacts: feet only (docs/model.md, "Contacts": what it costs and why).
+TRAINING_CONTACTS = "feet"
+
+
 @functools.lru_cache(maxsize=4)
 def nominal_model(payload_kg: float = 0.0) -> mujoco.MjModel:
-    """The compiled nominal (d1n) model on its floor; every batch is expressed against it."""
-    return compile_model(Design.named("d1n"), payload_kg=payload_kg)
+    """The compiled nominal (d1n) model on its floor, with the training contacts; every batch is
+    expressed against it."""
+    return compile_model(Design.named("d1n"), payload_kg=payload_kg, contacts=TRAINING_CONTACTS)
 
 
 def explicit_fields(m: mujoco.MjModel, p: ModelParams) -> dict[str, np.ndarray]:
@@ -79,8 +84,11 @@ def explicit_fields(m: mujoco.MjModel, p: ModelParams) -> dict[str, np.ndarray]:
         out["tendon_lengthspring"][:, t] = length
     z = m.jnt_qposadr[m.joint("root").id] + 2
     out["qpos0"][:, z] = out["qpos_spring"][:, z] = out["key_qpos"][:, 0, z] = p.home_height
+    for name, q in p.body_quat.items():
+        out["body_quat"][:, body(name)] = q
     for name, value in p.home_joint.items():
-        out["key_qpos"][:, 0, m.jnt_qposadr[m.joint(name).id]] = value
+        adr = m.jnt_qposadr[m.joint(name).id]
+        out["key_qpos"][:, 0, adr] = out["qpos0"][:, adr] = value
     out["key_ctrl"][:, 0] = p.standing_motor + p.home_torque / m.actuator_gainprm[:, 0]
     return out
 

@@ -12,6 +12,7 @@ PASSIVE_JOINTS: tuple[str, ...] = ("knee", "ankle", "parallel_bar", "knee_rod")
 LEG_BODIES: tuple[str, ...] = ("hip", "thigh", "shank", "foot", "parallel_bar", "knee_crank", "knee_rod")
 
 TORSO = "torso"
+TORSO_GEOM = "torso_box"
 PAYLOAD = "payload"
 IMU_SITE = "imu"
 FLOOR = "floor"
@@ -36,6 +37,10 @@ def actuator(leg: str, name: str) -> str:
 
 def foot_site(leg: str) -> str:
     return f"{leg}_foot"
+
+
+def hip_geom(leg: str) -> str:
+    return f"{leg}_hip_motors"
 
 
 def foot_geom(leg: str) -> str:

@@ -43,11 +43,12 @@ class ModelParams:
     site_pos: dict[str, np.ndarray]
     connect: dict[str, tuple[np.ndarray, np.ndarray]]  # anchor in body1, anchor in body2
     spring: dict[str, tuple[np.ndarray, np.ndarray]]  # stiffness (N,), springlength (N, 2)
-    home_joint: dict[str, np.ndarray]  # joint name -> (N,)
+    home_joint: dict[str, np.ndarray]  # joint name -> (N,); also each hinge's ref (qpos0)
     home_height: np.ndarray  # torso z (N,)
     standing_motor: np.ndarray  # (N, 12) standing targets, actuator order
     static_torque: np.ndarray  # (N, 12) motor torques that hold the standing pose (feet loaded equally)
     spring_torque: np.ndarray  # (N, 12) the knee springs' feed-forward at the standing pose (robot.spring)
+    body_quat: dict[str, np.ndarray]  # leg body -> (N, 4): its frame in the home pose (hinge turned by ref)
 
     @property
     def home_torque(self) -> np.ndarray:
@@ -253,14 +254,22 @@ def model_params(designs: np.ndarray, spec: RobotSpec | None = None, payload_kg:
             home[names.joint(leg, jname)] = np.asarray(value, dtype=np.float64) + zeros
         standing[:, 3 * li + 1] = pose.hip_pitch
         standing[:, 3 * li + 2] = pose.knee_motor
+    body_quat = {}
+    for leg in names.LEGS:
+        for jname, part in JOINT_BODY.items():
+            half = home[names.joint(leg, jname)] / 2.0  # every leg hinge but abduction (0 at home) is about y
+            body_quat[names.body(leg, part)] = np.stack([np.cos(half), zeros, np.sin(half), zeros], axis=1)
     total_mass = sum(i.mass for i in inertial.values())
     static = static_motor_torque(L, pose, spec, total_mass * GRAVITY / 4.0)
     feedforward = spring_feedforward(np, standing, bp.designs[:, 3], bp.designs[:, 4], c_s=spec.spring_stiffness)
     return ModelParams(n, body_pos, inertial, geom_pos, geom_size, site_pos, connect, spring, home,
-                       pose.hip_height - spec.hip_z, standing, static, feedforward)
+                       pose.hip_height - spec.hip_z, standing, static, feedforward, body_quat)
 
 
 GRAVITY = 9.81
+# The hinge that moves each leg body (its parent is the body above it in build's tree).
+JOINT_BODY = {"hip_abduction": "hip", "hip_pitch": "thigh", "knee": "shank", "ankle": "foot",
+              "parallel_bar": "parallel_bar", "knee_motor": "knee_crank", "knee_rod": "knee_rod"}
 
 
 def static_motor_torque(L: LegLengths, pose, spec: RobotSpec, foot_force: np.ndarray) -> np.ndarray:

@@ -20,7 +20,7 @@ CAMERA = {"pos": (0.0, -1.1, 0.6), "xyaxes": (1, 0, 0, 0, 0.3, 1)}
 
 
 def add_scene(spec: mujoco.MjSpec, *, friction: float = 1.0) -> mujoco.MjSpec:
-    """Add a checker floor that only the feet touch, a light and a tracking camera, in place."""
+    """Add a checker floor (the robot geoms with contype 1 touch it), a light and a tracking camera, in place."""
     tex = spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
                            builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, width=CHECKER["size"],
                            height=CHECKER["size"], rgb1=list(CHECKER["rgb1"]), rgb2=list(CHECKER["rgb2"]))

@@ -229,9 +229,11 @@ def robot_element(design: Design, model, meshes: dict[str, str] | None,
             if model.geom_bodyid[g] != b:
                 continue
             collides = model.geom_contype[g] or model.geom_conaffinity[g]
-            if collides:  # the foot contact spheres: collision only, as in the MJCF (hidden group)
+            if collides:  # torso box, hip housings, link capsules and foot spheres, as in the MJCF
                 _primitive(link, model, g, "collision")
-            elif int(model.geom_type[g]) == int(mujoco.mjtGeom.mjGEOM_CAPSULE):
+            if int(model.geom_type[g]) == int(mujoco.mjtGeom.mjGEOM_SPHERE):
+                continue  # the foot contact spheres: collision only (hidden group in the MJCF)
+            if int(model.geom_type[g]) == int(mujoco.mjtGeom.mjGEOM_CAPSULE):
                 if not meshes:
                     _primitive(link, model, g, "visual", "printed")
             else:
@@ -249,7 +251,13 @@ def robot_element(design: Design, model, meshes: dict[str, str] | None,
         j = model.body_jntadr[b]
         dof = model.jnt_dofadr[j]
         jname = model.joint(j).name
-        args = dict(xyz=model.body_pos[b], rot=quat_to_matrix(model.body_quat[b]), axis=model.jnt_axis[j],
+        # URDF joint zero = MJCF q = 0 (straight leg): undo the hinge's ref, by which the MJCF body is
+        # written turned so that its qpos0 is the standing pose.
+        unturn = np.zeros(4)
+        mujoco.mju_axisAngle2Quat(unturn, model.jnt_axis[j], -float(model.qpos0[model.jnt_qposadr[j]]))
+        frame = np.zeros(4)
+        mujoco.mju_mulQuat(frame, model.body_quat[b], unturn)
+        args = dict(xyz=model.body_pos[b], rot=quat_to_matrix(frame), axis=model.jnt_axis[j],
                     damping=float(model.dof_damping[dof]), friction=float(model.dof_frictionloss[dof]))
         parent_link, child_link = link_name(model.body(parent).name), link_name(model.body(b).name)
         passive = _passive_of(jname)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from mjcf_builder.build import compile_model
-from mjcf_builder.fields import DERIVED_FIELDS, EXPLICIT_FIELDS, design_fields, nominal_model
+from mjcf_builder.fields import DERIVED_FIELDS, EXPLICIT_FIELDS, TRAINING_CONTACTS, design_fields, nominal_model
 
 NOT_BATCHED = {"bvh_aabb"}  # documented in mjcf_builder/fields.py
 
@@ -20,7 +20,7 @@ def test_rows_equal_compiled_models(test_designs, payload):
     assert set(in_axes) == set(fields) == set(EXPLICIT_FIELDS + DERIVED_FIELDS)
     base = float_fields(nominal_model(payload))
     for i, design in enumerate(test_designs):
-        compiled = float_fields(compile_model(design, payload_kg=payload))
+        compiled = float_fields(compile_model(design, payload_kg=payload, contacts=TRAINING_CONTACTS))
         for name, value in compiled.items():
             if name in NOT_BATCHED:
                 continue
@@ -35,6 +35,19 @@ def test_fields_that_vary_are_all_batched(test_designs):
     varying = {k for k in a if not np.array_equal(a[k], b[k])}
     assert varying - set(EXPLICIT_FIELDS + DERIVED_FIELDS) <= NOT_BATCHED
     assert {"body_mass", "body_pos", "eq_data", "tendon_stiffness", "body_invweight0"} <= varying
+
+
+def test_written_and_training_contacts_differ_in_contype_only(test_designs):
+    """The trainer's feet-only model is the written one with the other geoms' contype switched off."""
+    design = test_designs[4]
+    written, training = compile_model(design), compile_model(design, contacts=TRAINING_CONTACTS)
+    for name, value in float_fields(written).items():
+        assert name in NOT_BATCHED or np.array_equal(value, getattr(training, name)), name
+    floor = written.geom("floor").id
+    touching = {written.geom(g).name for g in range(written.ngeom) if g != floor and written.geom_contype[g]}
+    assert len(touching) == 4 + 1 + 4 + 4 * 5  # feet, torso box, hip housings, 5 link capsules per leg
+    assert {training.geom(g).name for g in range(training.ngeom) if g != floor and training.geom_contype[g]} == {
+        f"{leg}_foot_contact" for leg in ("FL", "FR", "RL", "RR")}
 
 
 def test_refusals():

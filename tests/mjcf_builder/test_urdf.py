@@ -73,7 +73,11 @@ def test_loads_in_yourdfpy_with_meshes(robot, written):
     assert robot.base_link == names.TORSO
     assert len(robot.scene.geometry) > 0  # the STL meshes were found and read
     contacts = [c for link in robot.link_map.values() for c in link.collisions]
-    assert len(contacts) == 4 and all(c.geometry.sphere.radius == pytest.approx(0.02) for c in contacts)
+    spheres = [c.geometry.sphere.radius for c in contacts if c.geometry.sphere is not None]
+    boxes = [c.name for c in contacts if c.geometry.box is not None]
+    cylinders = [c.name for c in contacts if c.geometry.cylinder is not None]
+    # as the MJCF: 4 foot spheres, the torso box, 4 hip housings, 5 link capsules (as cylinders) per leg
+    assert spheres == pytest.approx([0.02] * 4) and boxes == [names.TORSO_GEOM] and len(cylinders) == 4 + 20
 
 
 def test_links_carry_the_mjcf_inertials(robot, mjcf):
