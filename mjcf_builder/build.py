@@ -14,6 +14,8 @@ stiff, because MuJoCo's default lets such a loop open by ~25 mm under the robot'
 
 from __future__ import annotations
 
+from typing import Mapping
+
 import mujoco
 import numpy as np
 
@@ -26,10 +28,12 @@ TIMESTEP = 0.004
 SOLVER_ITERATIONS = 2  # FINDINGS.md: closed chains in MJX need 2 Newton iterations to stay stable
 LS_ITERATIONS = 4
 LOOP_SOLREF = (2 * TIMESTEP, 1.0)
-# Impedance 0.9999 from 0.1 mm of loop error on: with a 1 mm width the knee drive of a spring-less
-# design opened 0.6 mm under its static knee torque and the robot stood 6 mm below its design height.
-LOOP_SOLIMP = (0.995, 0.9999, 0.0001, 0.5, 2.0)
+# Impedance 0.9999 from 0.2 mm of loop error on: with a 1 mm width the knee drive of a spring-less
+# design opened 0.6 mm under its static knee torque and the robot stood 6 mm below its design height;
+# at 0.1 mm the knee motor chattered (±0.13 rad/s, period 2 steps) while standing.
+LOOP_SOLIMP = (0.995, 0.9999, 0.0002, 0.5, 2.0)
 FOOT_SOLREF = (2 * TIMESTEP, 1.0)  # stiff TPU pad: ~2 mm sink under the robot's weight (measured)
+FOOT_SINK_MM = 2.5  # what a standing design's feet sink at most (tests/mjcf_builder/test_menagerie.py)
 FOOT_SOLIMP = (0.97, 0.995, 0.001, 0.5, 2.0)  # MuJoCo's default (0.9, 0.95) sank 2.5-2.7 mm
 # Joint limits as hard as the loops: with MuJoCo's default (0.02 s, soft impedance) a 12 N·m knee
 # motor pushes the light passive knee hinge ~0.3 rad past its range (docs/model.md, "Knee stops").
@@ -197,14 +201,15 @@ def _sensors(spec_m: mujoco.MjSpec) -> None:
 
 
 def build(design: Design, *, payload_kg: float = 0.0, spec: RobotSpec | None = None,
-          contacts: str = "all") -> mujoco.MjSpec:
-    """The MjSpec of `design` (robot only; `scene` adds floor and light); `contacts` in CONTACTS."""
+          contacts: str = "all", weighed_kg: Mapping[str, float] | None = None) -> mujoco.MjSpec:
+    """The MjSpec of `design` (robot only; `scene` adds floor and light); `contacts` in CONTACTS;
+    `weighed_kg` (part -> kg per piece) builds the parts as weighed (`params.weighed_parts`)."""
     if contacts not in CONTACTS:
         raise ValueError(f"contacts = {contacts!r}; allowed: {', '.join(CONTACTS)}")
     collide = contacts == "all"
     spec = spec or default_spec()
     payload_kg = check_payload(payload_kg)
-    p = model_params(design.as_vector()[None], spec, payload_kg)
+    p = model_params(design.as_vector()[None], spec, payload_kg, weighed_kg=weighed_kg)
     m = mujoco.MjSpec()
     m.modelname = "dogger"
     _options(m)
@@ -231,18 +236,16 @@ PAYLOAD_HALF_Z = 0.03
 
 
 def _home_key(m: mujoco.MjSpec, p: ModelParams, spec: RobotSpec) -> None:
-    """The standing pose; its targets are trimmed by the static load and carry the knee springs'
-    feed-forward (ctrl = q_stand + (τ_static + τ_ff) / Kp, as the robot commands), so every design
-    stands at its design height."""
+    """The standing pose; its targets are trimmed by the static load, carry the knee springs'
+    feed-forward (ctrl = q_stand + (τ_static + τ_ff) / Kp, as the robot commands) and make up for the
+    feet's sink (`params.HOME_SINK_M`), so every design stands at its design height."""
     model = m.compile()
     qpos = np.zeros(model.nq)
     qpos[0:3] = [0.0, 0.0, float(p.home_height[0])]
     qpos[3] = 1.0
     for name, value in p.home_joint.items():
         qpos[model.jnt_qposadr[model.joint(name).id]] = value[0]
-    kp = np.tile(spec.kp(), 4)
-    ctrl = p.standing_motor[0] + p.home_torque[0] / kp
-    m.add_key(name=names.HOME_KEY, qpos=qpos.tolist(), ctrl=ctrl.tolist())
+    m.add_key(name=names.HOME_KEY, qpos=qpos.tolist(), ctrl=p.home_ctrl[0].tolist())
 
 
 def compile_model(design: Design, *, payload_kg: float = 0.0, scene: bool = True,

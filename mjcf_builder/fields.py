@@ -89,7 +89,7 @@ def explicit_fields(m: mujoco.MjModel, p: ModelParams) -> dict[str, np.ndarray]:
     for name, value in p.home_joint.items():
         adr = m.jnt_qposadr[m.joint(name).id]
         out["key_qpos"][:, 0, adr] = out["qpos0"][:, adr] = value
-    out["key_ctrl"][:, 0] = p.standing_motor + p.home_torque / m.actuator_gainprm[:, 0]
+    out["key_ctrl"][:, 0] = p.home_ctrl
     return out
 
 

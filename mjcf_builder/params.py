@@ -10,6 +10,7 @@ construction, and `tests/mjcf_builder` checks the compiled models field by field
 from __future__ import annotations
 
 import dataclasses
+from typing import Mapping
 
 import numpy as np
 
@@ -49,6 +50,8 @@ class ModelParams:
     static_torque: np.ndarray  # (N, 12) motor torques that hold the standing pose (feet loaded equally)
     spring_torque: np.ndarray  # (N, 12) the knee springs' feed-forward at the standing pose (robot.spring)
     body_quat: dict[str, np.ndarray]  # leg body -> (N, 4): its frame in the home pose (hinge turned by ref)
+
+    home_ctrl: np.ndarray  # (N, 12) the `home` keyframe's controls (build and design_fields both write these)
 
     @property
     def home_torque(self) -> np.ndarray:
@@ -210,11 +213,33 @@ def body_moments(bp: BatchParts, spec: RobotSpec | None = None, payload_kg: floa
     return out
 
 
+def weighed_parts(bp: BatchParts, weighed_kg: Mapping[str, float]) -> BatchParts:
+    """The parts as printed: each part in `weighed_kg` (part name -> the scale's mass of one piece,
+    kg) gets that mass, its inertia scaled with it and its CoM kept (every raw moment times
+    weighed / modelled). A part the design does not have is refused."""
+    mass, first, second = dict(bp.mass), dict(bp.first), dict(bp.second)
+    for part, kg in weighed_kg.items():
+        if part not in mass:
+            raise ValueError(f"weighed part {part!r} is not a printed part; known: {', '.join(mass)}")
+        if not np.all(bp.present[part]):
+            raise ValueError(f"weighed part {part!r}: this design has none (no spring fitted)")
+        if not (np.isfinite(kg) and kg > 0):
+            raise ValueError(f"weighed part {part!r}: mass {kg!r} kg must be positive")
+        ratio = kg / mass[part]
+        mass[part], first[part] = mass[part] * ratio, first[part] * ratio[:, None]
+        second[part] = second[part] * ratio[:, None, None]
+    return dataclasses.replace(bp, mass=mass, first=first, second=second)
+
+
 def model_params(designs: np.ndarray, spec: RobotSpec | None = None, payload_kg: float = 0.0,
-                 torso: TorsoRandomisation | None = None) -> ModelParams:
-    """Every design-dependent model quantity for designs of shape (N, 5)."""
+                 torso: TorsoRandomisation | None = None,
+                 weighed_kg: Mapping[str, float] | None = None) -> ModelParams:
+    """Every design-dependent model quantity for designs of shape (N, 5); `weighed_kg` puts the
+    scale's masses of the printed parts in (`weighed_parts`)."""
     spec = spec or default_spec()
     bp = batch_parts(designs, spec)
+    if weighed_kg:
+        bp = weighed_parts(bp, weighed_kg)
     n = len(bp.designs)
     L = LegLengths.of_vectors(bp.designs, spec)
     pose = standing_pose(L, spec)
@@ -262,8 +287,30 @@ def model_params(designs: np.ndarray, spec: RobotSpec | None = None, payload_kg:
     total_mass = sum(i.mass for i in inertial.values())
     static = static_motor_torque(L, pose, spec, total_mass * GRAVITY / 4.0)
     feedforward = spring_feedforward(np, standing, bp.designs[:, 3], bp.designs[:, 4], c_s=spec.spring_stiffness)
+    d1, d2 = extension(L, pose, HOME_SINK_M)
+    lift = np.zeros((n, 12))
+    lift[:, 1::3], lift[:, 2::3] = d1[:, None], d2[:, None]
+    home_ctrl = standing + lift + (static + feedforward) / np.tile(spec.kp(), 4)
     return ModelParams(n, body_pos, inertial, geom_pos, geom_size, site_pos, connect, spring, home,
-                       pose.hip_height - spec.hip_z, standing, static, feedforward, body_quat)
+                       pose.hip_height - spec.hip_z, standing, static, feedforward, body_quat, home_ctrl)
+
+
+# The feet's static sink into the floor (soft contact of the TPU pad plus loop compliance) that the
+# `home` keyframe's targets make up for, so the robot stands at its design height (measured, C MuJoCo:
+# without it the named designs stood 0.5-2.3 mm low).
+HOME_SINK_M = 0.0015
+
+
+def extension(L: LegLengths, pose, dh: float) -> tuple[np.ndarray, np.ndarray]:
+    """Changes (Δθ1, Δθ2) of hip pitch and knee motor that move the foot dh further below the hip axis
+    with no fore-aft motion: foot F = (L1 + L3)·u(θ1) + L2·u(θ2), u(φ) = (−sin φ, −cos φ); solve J Δθ = (0, −dh)."""
+    a, b = L.thigh + L.foot, L.shank
+    t1, t2 = pose.hip_pitch, pose.knee_motor
+    j11, j12 = -a * np.cos(t1), -b * np.cos(t2)
+    j21, j22 = a * np.sin(t1), b * np.sin(t2)
+    det = j11 * j22 - j12 * j21
+    rhs_x, rhs_z = 0.0, -dh
+    return (rhs_x * j22 - j12 * rhs_z) / det, (j11 * rhs_z - j21 * rhs_x) / det
 
 
 GRAVITY = 9.81

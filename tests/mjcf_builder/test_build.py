@@ -61,7 +61,7 @@ def test_every_design_stands_at_its_height_with_closed_loops(test_designs):
     for design in test_designs:
         m, d, worst_loop = stand(design)
         h = model_params(design.as_vector()[None]).home_height[0]
-        assert abs(d.qpos[2] - h) < 0.01, f"{design.label()}: torso at {d.qpos[2]:.4f}, design height {h:.4f}"
+        assert abs(d.qpos[2] - h) < 0.002, f"{design.label()}: torso at {d.qpos[2]:.4f}, design height {h:.4f}"
         assert worst_loop < 1e-3, f"{design.label()}: loop open by {worst_loop * 1e3:.2f} mm"
         up = d.xmat[m.body(names.TORSO).id].reshape(3, 3)[:, 2]
         assert up[2] > 0.999  # level
