@@ -32,7 +32,10 @@ def stand(design: Design, seconds: float = 4.0):
     m = compile_model(design)
     d = mujoco.MjData(m)
     mujoco.mj_resetDataKeyframe(m, d, m.key(names.HOME_KEY).id)
-    home, kp = d.ctrl.copy(), m.actuator_gainprm[:, 0]
+    kp = m.actuator_gainprm[:, 0]
+    standing = model_params(design.as_vector()[None]).standing_motor[0]
+    # the keyframe's targets carry the feed-forward at the standing pose; the controller's follows q
+    home = d.ctrl - spring_feedforward(np, standing, design.wheel_diameter_mm, design.spring_offset_mm) / kp
     worst_loop = 0.0
     for i in range(int(seconds / m.opt.timestep)):
         tau = spring_feedforward(np, motor_qpos(m, d), design.wheel_diameter_mm, design.spring_offset_mm)
@@ -58,7 +61,7 @@ def test_every_design_stands_at_its_height_with_closed_loops(test_designs):
     for design in test_designs:
         m, d, worst_loop = stand(design)
         h = model_params(design.as_vector()[None]).home_height[0]
-        assert abs(d.qpos[2] - h) < 0.01, f"{design.label()}: torso at {d.qpos[2]:.4f}, design height {h:.4f}"
+        assert abs(d.qpos[2] - h) < 0.002, f"{design.label()}: torso at {d.qpos[2]:.4f}, design height {h:.4f}"
         assert worst_loop < 1e-3, f"{design.label()}: loop open by {worst_loop * 1e3:.2f} mm"
         up = d.xmat[m.body(names.TORSO).id].reshape(3, 3)[:, 2]
         assert up[2] > 0.999  # level
