@@ -105,17 +105,43 @@ def extruded(profile: Profile, settings: PrintSettings, what: str) -> PartSolid:
     return PartSolid(solid, core)
 
 
-def _revolved(points: list[tuple[float, float]], settings: PrintSettings, what: str) -> PartSolid:
+def _convex(points: list[tuple[float, float]]) -> bool:
+    turns = [(b[0] - a[0]) * (c[1] - b[1]) - (b[1] - a[1]) * (c[0] - b[0])
+             for a, b, c in zip(points, points[1:] + points[:1], points[2:] + points[:2])]
+    return all(t >= -1e-12 for t in turns) or all(t <= 1e-12 for t in turns)
+
+
+def _revolved_core(points: list[tuple[float, float]], settings: PrintSettings, what: str) -> cq.Solid | None:
+    """The infill core of a part revolved about y and printed with y vertical, as a slicer fills it:
+    on every layer the perimeters take the walls off the section's radial extent (round the bore and
+    the rim), and a point is solid skin unless the section also holds it the top/bottom layers above
+    and below. So the (radius, y) section is eroded by the walls along the radius, intersected with
+    the section eroded by the top/bottom layers along y. For a convex section each erosion by a
+    segment is the intersection of the section moved to the segment's two ends."""
+    if not _convex(points):
+        raise SolidError(f"{what}: the infill core of a non-convex revolved section is not modelled; "
+                         "print it solid")
+    w, tb = settings.wall_mm, settings.top_bottom_mm
+    core = None
+    for dx, dy in ((w, 0.0), (-w, 0.0), (0.0, tb), (0.0, -tb)):
+        moved = [(x - dx, y - dy) for x, y in points]
+        face = cq.Face.makeFromWires(cq.Wire.makePolygon([cq.Vector(x, y, 0) for x, y in moved], close=True))
+        core = face if core is None else core.intersect(face)
+    faces = core.Faces() if core is not None else []
+    if len(faces) != 1 or faces[0].Area() <= 1e-6:
+        return None  # the walls and skins fill the whole section: printed solid
+    return cq.Solid.revolve(faces[0], 360.0, cq.Vector(0, 0, 0), cq.Vector(0, 1, 0))
+
+
+def _revolved(points: list[tuple[float, float]], settings: PrintSettings, what: str,
+              with_core: bool = True) -> PartSolid:
     """Revolve a closed (radius, y) outline about the part's y axis (the hinge axis)."""
     wire = cq.Wire.makePolygon([cq.Vector(x, y, 0) for x, y in points], close=True)
     face = cq.Face.makeFromWires(wire)
     solid = cq.Solid.revolve(face, 360.0, cq.Vector(0, 0, 0), cq.Vector(0, 1, 0))
-    inset = _inset(face, settings.wall_mm)
-    core = (cq.Solid.revolve(inset, 360.0, cq.Vector(0, 0, 0), cq.Vector(0, 1, 0))
-            if inset is not None else None)
     if not solid.isValid():
         raise SolidError(f"{what}: revolved solid is not valid")
-    return PartSolid(solid, core)
+    return PartSolid(solid, _revolved_core(points, settings, what) if with_core else None)
 
 
 # ----- part profiles ------------------------------------------------------------------------------
@@ -252,9 +278,11 @@ def _build(kind: str, value: float, spec: RobotSpec, settings: PrintSettings) ->
     if kind == "wire_clamp":
         return extruded(clamp_profile(value, spec), settings, kind)
     if kind == "spring_wheel":
-        return _revolved(wheel_outline(value, spec), settings, kind)
+        return _revolved(wheel_outline(value, spec), settings, kind,
+                         with_core=not spec.parts_mm[kind].get("solid", False))
     if kind == "foot_pad":
-        return _revolved(pad_outline(spec), settings, kind)
+        return _revolved(pad_outline(spec), settings, kind,
+                         with_core=not spec.parts_mm[kind].get("solid", False))
     raise SolidError(f"unknown part kind {kind!r}")
 
 

@@ -132,3 +132,25 @@ def test_every_part_kind_builds_at_its_range_ends():
         for x in parameter_range(kind):
             ps = build_part_solid(kind.name, cad_value(kind, x, SPEC), SPEC, SPEC.print_settings)
             assert ps.solid.isValid() and ps.solid.Volume() > 0
+
+
+@pytest.mark.parametrize("layers", [4, 10])
+def test_foot_pad_core_takes_walls_off_the_radius_and_skins_off_the_height(layers):
+    """The pad prints lying flat: perimeters eat the walls on the bore and the rim, the top/bottom
+    layers eat the skins on its faces. The core's volume is the exact revolved volume of that section."""
+    import dataclasses
+
+    from geometry.solids import build_part_solid
+
+    settings = dataclasses.replace(SPEC.print_settings, top_bottom_layers=layers)
+    core = build_part_solid("foot_pad", 0.0, SPEC, settings).core
+    d = SPEC.parts_mm["foot_pad"]
+    w, tb, e = settings.wall_mm, settings.top_bottom_mm, 3.0
+    r, t = d["radius"], SPEC.parts_mm["foot"]["thickness"] / 2 + 3.0
+    rim = lambda y: np.where(np.abs(y) <= t - e, r, r - (np.abs(y) - (t - e)))  # noqa: E731  the outline
+    # Infill where the perimeters leave it (rim - w) and the section also holds the point tb above and
+    # below (a skin otherwise); the bore side loses w.
+    y = np.linspace(-(t - tb), t - tb, 400001)
+    outer = np.minimum(rim(y) - w, np.minimum(rim(y + tb), rim(y - tb)))
+    volume = np.trapezoid(np.pi * (outer**2 - (d["bore"] / 2 + w) ** 2), y)
+    assert core.Volume() == pytest.approx(volume, rel=1e-6)
