@@ -73,12 +73,32 @@ def _single_face(sk: cq.Sketch, what: str) -> cq.Face:
 
 
 def _inset(face: cq.Face, wall: float) -> cq.Face | None:
-    """The outer outline offset inward by the walls (None: the outline collapses)."""
+    """The outer outline offset inward by the walls (None: the outline collapses or OCC's offset
+    comes back turned inside out, as it does when the walls are wider than the part)."""
     try:
         outer = face.outerWire().offset2D(-wall)
+        inset = cq.Face.makeFromWires(outer[0]) if len(outer) == 1 else None
     except Exception:  # OCC refuses an offset that collapses the outline  # noqa: BLE001
         return None
-    return cq.Face.makeFromWires(outer[0]) if len(outer) == 1 else None
+    if inset is None or not inset.isValid() or not 0 < inset.Area() < cq.Face.makeFromWires(face.outerWire()).Area():
+        return None
+    return inset
+
+
+def _walls(settings: PrintSettings) -> str:
+    return (f"perimeters = {settings.perimeters} of line_width = {settings.line_width_mm} mm "
+            f"({settings.wall_mm:.2f} mm walls)")
+
+
+def _skins(settings: PrintSettings) -> str:
+    return (f"top_bottom_layers = {settings.top_bottom_layers} of layer_height = {settings.layer_height_mm} mm "
+            f"({settings.top_bottom_mm:.2f} mm skins)")
+
+
+def unrealisable(what: str, setting: str, detail: str) -> SolidError:
+    """A print setting the part's geometry cannot take: name the part and the setting."""
+    return SolidError(f"{what}: print settings {setting} cannot be realised: {detail}; "
+                      "use fewer or thinner walls/layers")
 
 
 def _extrude(face: cq.Face, thickness: float) -> cq.Solid:
@@ -87,21 +107,34 @@ def _extrude(face: cq.Face, thickness: float) -> cq.Solid:
     return cq.Solid.extrudeLinear(placed, cq.Vector(0, -thickness, 0))
 
 
-def extruded(profile: Profile, settings: PrintSettings, what: str) -> PartSolid:
+def extruded(profile: Profile, settings: PrintSettings, what: str, with_core: bool = True) -> PartSolid:
+    """The extruded part and, unless it is printed solid, its infill core. Walls or skins that leave
+    no core are refused (a slicer would print such a part solid, which is not the settings' mass)."""
     face = _single_face(_outline(profile), what)
     solid = _extrude(face, profile.thickness)
     if not solid.isValid():
         raise SolidError(f"{what}: extruded solid is not valid")
-    core_thickness = profile.thickness - 2 * settings.top_bottom_mm
-    outer = _inset(face, settings.wall_mm) if core_thickness > 0 else None
-    if outer is None:
+    if not with_core:
         return PartSolid(solid, None)
-    core = _extrude(outer, core_thickness)
-    # Perimeters also run around every hole: cut each hole grown by the walls. (Circles are grown
-    # directly: OCC's offset2D misplaces a lone circular wire.)
-    for h in profile.holes:
-        ring = cq.Sketch().push([(h.x, h.z)]).circle(h.r + settings.wall_mm)
-        core = core.cut(_extrude(_single_face(ring, what), core_thickness + 1.0))
+    core_thickness = profile.thickness - 2 * settings.top_bottom_mm
+    if core_thickness <= 0:
+        raise unrealisable(what, _skins(settings), f"the part is {profile.thickness:g} mm thick")
+    outer = _inset(face, settings.wall_mm)
+    if outer is None:
+        raise unrealisable(what, _walls(settings), "the outline has no room inside them")
+    try:
+        core = _extrude(outer, core_thickness)
+        # Perimeters also run around every hole: cut each hole grown by the walls. (Circles are grown
+        # directly: OCC's offset2D misplaces a lone circular wire.)
+        for h in profile.holes:
+            ring = cq.Sketch().push([(h.x, h.z)]).circle(h.r + settings.wall_mm)
+            core = core.cut(_extrude(_single_face(ring, what), core_thickness + 1.0))
+        volume = core.Volume()
+        ok = core.isValid() and 0 < volume < solid.Volume()
+    except Exception:  # OCC: an empty or null result of the cuts  # noqa: BLE001
+        ok = False
+    if not ok:
+        raise unrealisable(what, _walls(settings), "the walls round the holes leave no infill core")
     return PartSolid(solid, core)
 
 
@@ -129,7 +162,8 @@ def _revolved_core(points: list[tuple[float, float]], settings: PrintSettings, w
         core = face if core is None else core.intersect(face)
     faces = core.Faces() if core is not None else []
     if len(faces) != 1 or faces[0].Area() <= 1e-6:
-        return None  # the walls and skins fill the whole section: printed solid
+        raise unrealisable(what, f"{_walls(settings)} and {_skins(settings)}",
+                           "they fill the whole section, leaving no infill core")
     return cq.Solid.revolve(faces[0], 360.0, cq.Vector(0, 0, 0), cq.Vector(0, 1, 0))
 
 
@@ -265,25 +299,17 @@ def build_part_solid(kind: str, value: float, spec: RobotSpec, settings: PrintSe
 
 
 def _build(kind: str, value: float, spec: RobotSpec, settings: PrintSettings) -> PartSolid:
-    if kind == "thigh":
-        return extruded(thigh_profile(value, spec), settings, kind)
-    if kind == "shank":
-        return extruded(shank_profile(value, spec), settings, kind)
-    if kind == "foot":
-        return extruded(foot_profile(value, spec), settings, kind)
-    if kind in ("parallel_bar", "knee_rod"):
-        return extruded(link_profile(kind, value, spec), settings, kind)
-    if kind == "knee_crank":
-        return extruded(crank_profile(spec), settings, kind)
-    if kind == "wire_clamp":
-        return extruded(clamp_profile(value, spec), settings, kind)
+    if kind not in spec.parts_mm:
+        raise SolidError(f"unknown part kind {kind!r}")
+    core = not spec.parts_mm[kind].get("solid", False)
     if kind == "spring_wheel":
-        return _revolved(wheel_outline(value, spec), settings, kind,
-                         with_core=not spec.parts_mm[kind].get("solid", False))
+        return _revolved(wheel_outline(value, spec), settings, kind, with_core=core)
     if kind == "foot_pad":
-        return _revolved(pad_outline(spec), settings, kind,
-                         with_core=not spec.parts_mm[kind].get("solid", False))
-    raise SolidError(f"unknown part kind {kind!r}")
+        return _revolved(pad_outline(spec), settings, kind, with_core=core)
+    profile = profile_of(kind, value, spec)
+    if profile is None:
+        raise SolidError(f"unknown part kind {kind!r}")
+    return extruded(profile, settings, kind, with_core=core)
 
 
 def profile_of(kind: str, value: float, spec: RobotSpec) -> Profile | None:
