@@ -48,15 +48,13 @@ def mesh_ok(part: str, mesh) -> None:
 
 
 def fits_bed(part: str, extents_mm: np.ndarray, spec: RobotSpec) -> CheckResult:
-    """Printed lying flat (hinge axis vertical): footprint x-z on the bed, thickness y upward."""
-    footprint = np.sort([extents_mm[0], extents_mm[2]])
-    bed = np.sort(spec.printer_bed_mm[:2])
-    height = extents_mm[1]
-    margin = min(bed[0] - footprint[0], bed[1] - footprint[1], spec.printer_bed_mm[2] - height)
+    """The part in its print pose (`printable.orient`: x, y on the bed, z up) inside the printer's volume."""
+    bed = np.asarray(spec.printer_bed_mm, dtype=np.float64)
+    margin = float(np.min(bed - np.asarray(extents_mm, dtype=np.float64)))
     if margin < 0:
         raise PrintabilityError(part, "printer bed",
-                                f"{extents_mm.round(1).tolist()} mm does not fit {spec.printer_name} "
-                                f"{list(spec.printer_bed_mm)} mm")
+                                f"{' × '.join(f'{e:.1f}' for e in extents_mm)} mm lying on its largest face "
+                                f"does not fit {spec.printer_name} {' × '.join(f'{b:g}' for b in bed)} mm")
     return CheckResult(part, "printer bed", margin, 0.0, "mm")
 
 

@@ -1,7 +1,17 @@
-"""`export_design`: print files (STL, 3MF, STEP) and `manifest.json` for one design.
+"""`export_design`: print files (STL, 3MF, STEP), build plates and `manifest.json` for one design.
 
-Everything is built and checked in memory first; files are written into a temporary sibling
-directory that is renamed onto the output only when complete, so a failure leaves nothing behind.
+Frames: every STL and 3MF is written in its print frame (`printable.orient`: lying on its largest
+flat face, z = 0 on the bed, centred on the configured bed); the manifest gives each part's
+print-frame -> joint-frame transform. STEP files stay in the part's joint frame (the design frame a
+CAD user assembles in). The simulation model meshes the solids itself (`mjcf_builder`), in joint
+frames, and never reads these files.
+
+Plates (`printable.plates`) hold every part of the whole robot, per material, as 3MF files whose
+objects carry the per-object settings each part's mass assumes (`printable.settings`); a PrusaSlicer
+config per material carries the printer and the print-wide settings.
+
+Everything is built, oriented, arranged and checked in memory first; files are written through
+`printable.staging`, so a failure leaves nothing behind.
 """
 
 from __future__ import annotations
@@ -18,8 +28,11 @@ from geometry.catalogue import cad_value
 from geometry.design import Design
 from geometry.parts import Part, leg_parts
 from geometry.spec import PrintSettings, RobotSpec, default_spec
-from printable.staging import check_output_dir, staged_dir
 from printable.checks import CheckResult, boss_walls, design_checks, fits_bed, mesh_ok
+from printable.orient import PrintPose, in_print_frame, print_pose
+from printable.plates import Plate, arrange, check_plate
+from printable.settings import PartSettings, part_settings, prusa_config, prusa_object_settings
+from printable.staging import check_output_dir, staged_dir
 
 FORMATS = ("stl", "3mf", "step")
 LINEAR_TOLERANCE_MM = 0.02
@@ -29,8 +42,15 @@ ANGULAR_TOLERANCE_RAD = 0.2
 @dataclasses.dataclass(frozen=True)
 class PrintedPart:
     part: Part
-    mesh: object  # trimesh.Trimesh, mm
+    mesh: object  # trimesh.Trimesh, mm, joint frame
+    pose: PrintPose
+    settings: PartSettings
     checks: tuple[CheckResult, ...]
+
+    @property
+    def print_mesh(self):
+        """The mesh in its print frame (on the bed, centred)."""
+        return in_print_frame(self.mesh, self.pose)
 
 
 def mesh_of(part: Part):
@@ -41,8 +61,9 @@ def mesh_of(part: Part):
     return trimesh.Trimesh(np.array([v.toTuple() for v in verts]), np.array(tris), process=True)
 
 
-def prepare(design: Design, spec: RobotSpec, settings: PrintSettings) -> tuple[list[PrintedPart], list[CheckResult]]:
-    """Build, mesh and check every part; raises PrintabilityError before anything is written."""
+def prepare(design: Design, spec: RobotSpec, settings: PrintSettings
+            ) -> tuple[list[PrintedPart], list[CheckResult], list[Plate]]:
+    """Build, mesh, orient, check and arrange every part; raises before anything is written."""
     from geometry.solids import profile_of
 
     global_checks = design_checks(design, spec)
@@ -50,12 +71,21 @@ def prepare(design: Design, spec: RobotSpec, settings: PrintSettings) -> tuple[l
     for name, part in leg_parts(design, spec, with_solids=True, settings=settings).items():
         mesh = mesh_of(part)
         mesh_ok(name, mesh)
-        checks = [fits_bed(name, mesh.extents, spec)]
+        pose = print_pose(name, mesh, spec.printer_bed_mm)
+        checks = [fits_bed(name, pose.extents_mm, spec)]
         profile = profile_of(name, cad_value(part.kind, part.parameter, spec), spec)
         if profile is not None:
             checks += boss_walls(name, profile, spec)
-        printed.append(PrintedPart(part, mesh, tuple(checks)))
-    return printed, global_checks
+        printed.append(PrintedPart(part, mesh, pose, part_settings(name, spec, settings), tuple(checks)))
+    plates = arrange(_footprints(printed), spec.printer_bed_mm, spec.printer_name)
+    for plate in plates:
+        check_plate(plate, _footprints(printed), spec.printer_bed_mm)
+    return printed, global_checks, plates
+
+
+def _footprints(printed: list[PrintedPart]) -> dict[str, tuple[str, int, tuple[float, float]]]:
+    return {pp.part.name: (pp.part.material, pp.part.count, tuple(float(e) for e in pp.pose.extents_mm[:2]))
+            for pp in printed}
 
 
 def _sha256(path: Path) -> str:
@@ -65,16 +95,56 @@ def _sha256(path: Path) -> str:
 def _write_part(pp: PrintedPart, folder: Path, formats: tuple[str, ...]) -> dict[str, dict[str, str]]:
     import cadquery as cq
 
+    from printable.threemf import Object3MF, write_3mf
+
     files = {}
     stem = pp.part.name
     for fmt in formats:
         path = folder / f"{stem}.{fmt}"
-        if fmt == "step":
+        if fmt == "step":  # the design (joint) frame, for CAD
             cq.exporters.export(cq.Workplane().add(pp.part.solid.solid), str(path), exportType="STEP")
+        elif fmt == "3mf":
+            write_3mf(path, [Object3MF(stem, pp.print_mesh, np.eye(4), prusa_object_settings(pp.settings))])
         else:
-            pp.mesh.export(path, file_type=fmt)
-        files[fmt] = {"path": path.name, "sha256": _sha256(path)}
+            pp.print_mesh.export(path, file_type=fmt)
+        files[fmt] = {"path": path.name, "sha256": _sha256(path), "frame": "joint" if fmt == "step" else "print"}
     return files
+
+
+def _write_plates(printed: list[PrintedPart], plates: list[Plate], folder: Path,
+                  spec: RobotSpec) -> list[dict]:
+    """One 3MF per plate; each object is the part's print-pose mesh re-centred at the bed origin and
+    placed by its build transform."""
+    from printable.threemf import Object3MF, write_3mf
+
+    by_name = {pp.part.name: pp for pp in printed}
+    centred = {}
+    for name, pp in by_name.items():
+        mesh = pp.print_mesh
+        mesh.apply_translation([-spec.printer_bed_mm[0] / 2, -spec.printer_bed_mm[1] / 2, 0.0])
+        centred[name] = mesh
+    (folder / "plates").mkdir()
+    out = []
+    for plate in plates:
+        objects = [Object3MF(p.name, centred[p.part], p.transform(), prusa_object_settings(by_name[p.part].settings))
+                   for p in plate.placements]
+        path = folder / plate.file
+        write_3mf(path, objects)
+        out.append({"file": plate.file, "sha256": _sha256(path), "material": plate.material,
+                    "objects": [{"name": p.name, "part": p.part, "leg": p.leg,
+                                 "centre_mm": list(p.centre_mm), "turned_90deg": p.turned}
+                                for p in plate.placements]})
+    return out
+
+
+def _write_configs(printed: list[PrintedPart], folder: Path, spec: RobotSpec,
+                   settings: PrintSettings) -> dict[str, str]:
+    out = {}
+    for material in sorted({pp.part.material for pp in printed}):
+        path = folder / f"prusaslicer_{material}.ini"
+        path.write_text(prusa_config(material, spec, settings))
+        out[material] = path.name
+    return out
 
 
 def robot_mass(parts: list[Part], design: Design, spec: RobotSpec) -> dict[str, float]:
@@ -83,8 +153,25 @@ def robot_mass(parts: list[Part], design: Design, spec: RobotSpec) -> dict[str, 
     return {"printed_kg": printed, "non_printed_kg": bought, "total_kg": printed + bought}
 
 
+def _print_entry(pp: PrintedPart, plates: list[dict]) -> dict:
+    pose = pp.pose
+    return {
+        "orientation": pose.describe(),
+        "bed_face_normal_joint_frame": pose.bed_face_normal.round(9).tolist(),
+        "bed_face_area_mm2": pose.bed_face_area_mm2,
+        "print_to_joint_frame_mm": pose.part_from_print.round(9).tolist(),
+        "bbox_mm": pose.extents_mm.tolist(),
+        "needs_support": pose.needs_support, "support": pose.support_reason(),
+        "settings": pp.settings.as_dict(),
+        "slicer_object_settings": prusa_object_settings(pp.settings),
+        "plates": [{"file": p["file"], "object": o["name"]} for p in plates for o in p["objects"]
+                   if o["part"] == pp.part.name],
+    }
+
+
 def manifest(design: Design, spec: RobotSpec, settings: PrintSettings, printed: list[PrintedPart],
-             files: dict[str, dict], global_checks: list[CheckResult]) -> dict:
+             files: dict[str, dict], global_checks: list[CheckResult], plates: list[dict],
+             configs: dict[str, str]) -> dict:
     parts = []
     for pp in printed:
         p = pp.part
@@ -96,15 +183,21 @@ def manifest(design: Design, spec: RobotSpec, settings: PrintSettings, printed: 
             "volume_mm3": p.volume * 1e9, "printed_mass_g": p.moments.mass * 1e3,
             "solid_mass_g": p.solid_mass * 1e3,
             "com_mm": (props.com * 1e3).tolist(), "inertia_kg_m2": props.fullinertia().tolist(),
-            "bbox_mm": pp.mesh.extents.tolist(),
+            "bbox_mm": pp.pose.extents_mm.tolist(), "bbox_joint_frame_mm": pp.mesh.extents.tolist(),
             "joint_frames_mm": {k: (np.asarray(v) * 1e3).tolist() for k, v in p.frames.items()},
+            "print": _print_entry(pp, plates),
             "checks": [dataclasses.asdict(c) for c in pp.checks],
         })
     return {
-        "format": "dogger-print-manifest/1",
+        "format": "dogger-print-manifest/2",
         "design": design.as_dict(), "design_label": design.label(),
         "robot_spec_sha256": spec.sha256,
+        "frames": {"stl": "print", "3mf": "print", "step": "joint",
+                   "note": "print frame: z = 0 on the bed, centred on the bed; "
+                           "parts[].print.print_to_joint_frame_mm maps it to the joint frame (mm)"},
         "print_settings": settings.as_dict(), "printer": {"name": spec.printer_name, "bed_mm": spec.printer_bed_mm},
+        "slicer_configs": configs,
+        "plates": plates,
         "parts": parts,
         "non_printed": [{"name": m.name, "mass_g": m.mass_kg * 1e3, "count": m.count} for m in spec.masses]
         + ([{"name": "extension spring and wire", "mass_g": spec.spring_mass * 1e3, "count": 4}]
@@ -117,7 +210,7 @@ def manifest(design: Design, spec: RobotSpec, settings: PrintSettings, printed: 
 
 def export_design(design: Design, out: Path, *, formats: tuple[str, ...] = FORMATS, force: bool = False,
                   settings: PrintSettings | None = None, spec: RobotSpec | None = None) -> dict:
-    """Write the design's print files and manifest into `out`; returns the manifest."""
+    """Write the design's print files, plates and manifest into `out`; returns the manifest."""
     spec = spec or default_spec()
     settings = settings or spec.print_settings
     unknown = sorted(set(formats) - set(FORMATS))
@@ -125,9 +218,11 @@ def export_design(design: Design, out: Path, *, formats: tuple[str, ...] = FORMA
         raise ValueError(f"--format {','.join(formats)!s}: allowed formats are {', '.join(FORMATS)}")
     out = Path(out)
     check_output_dir(out, force)
-    printed, global_checks = prepare(design, spec, settings)
+    printed, global_checks, plates = prepare(design, spec, settings)
     with staged_dir(out) as tmp:
         files = {pp.part.name: _write_part(pp, tmp, formats) for pp in printed}
-        data = manifest(design, spec, settings, printed, files, global_checks)
+        plate_entries = _write_plates(printed, plates, tmp, spec)
+        configs = _write_configs(printed, tmp, spec, settings)
+        data = manifest(design, spec, settings, printed, files, global_checks, plate_entries, configs)
         (tmp / "manifest.json").write_text(json.dumps(data, indent=2) + "\n")
     return data

@@ -16,16 +16,21 @@ DESIGN_HELP = "a name (d1n, d2n, d1star, d2star), five numbers λ1,λ2,λ3,ø,o,
 
 def export(
     design: str = typer.Option(..., "--design", "-d", help=f"Design: {DESIGN_HELP}."),
-    out: Path = typer.Option(..., "--out", "-o", help="Output directory (created; must be empty)."),
+    out: Path = typer.Option(..., "--out", "-o",
+                             help="Output directory: created, or an existing empty one (a mount point, `.`) "
+                                  "written into."),
     formats: str = typer.Option("stl,3mf,step", "--format", help="Comma-separated: stl, 3mf, step."),
     print_settings: Optional[Path] = typer.Option(None, "--print-settings",
-                                                  help="TOML with a [print] table overriding the spec's."),
+                                                  help="TOML with a \\[print] table overriding the spec's "
+                                                       "(layer_height, line_width, perimeters, "
+                                                       "top_bottom_layers, infill, nozzle)."),
     force: bool = typer.Option(False, "--force", help="Replace a non-empty output directory."),
 ) -> None:
-    """Write every printed part as STL/3MF/STEP with a manifest (masses, print settings, frames)."""
+    """Write every printed part as STL/3MF (print pose) and STEP (design frame), build plates per
+    material, PrusaSlicer configs and a manifest (masses, print settings, orientations, plates)."""
     with refusals():
         from geometry import Design
-        from geometry.spec import load_print_settings
+        from printable.settings import load_print_settings
 
         d = Design.parse(design)
         settings = load_print_settings(print_settings) if print_settings else None
@@ -44,7 +49,7 @@ def export(
 def _summary(m: dict, out: Path, elapsed: float) -> None:
     table = Table(title=f"{m['design_label']}  →  {out}", title_justify="left")
     for col, justify in (("part", "left"), ("count", "right"), ("material", "left"),
-                         ("printed g", "right"), ("solid g", "right"), ("bbox mm", "right")):
+                         ("printed g", "right"), ("solid g", "right"), ("print bbox mm", "right")):
         table.add_column(col, justify=justify)
     for p in m["parts"]:
         table.add_row(p["name"], str(p["count"]), p["material"], f"{p['printed_mass_g']:.1f}",
@@ -59,6 +64,10 @@ def _summary(m: dict, out: Path, elapsed: float) -> None:
         f"checks passed: {sum(len(p['checks']) for p in m['parts']) + len(m['design_checks'])} · "
         f"{elapsed:.2f} s"
     )
+    plates = ", ".join(f"{p['file']} ({len(p['objects'])})" for p in m["plates"])
+    support = [p["name"] for p in m["parts"] if p["print"]["needs_support"]]
+    console.print(f"parts lie on their largest face, centred on the bed; support needed: "
+                  f"{', '.join(support) or 'none'} · plates: {plates}")
 
 
 def register(app: typer.Typer) -> None:
