@@ -87,6 +87,8 @@ class SafetyTable:
     max_temperature_c: float = _key("float", 75.0)  # the firmware warns at 75, faults at 80
     imu_timeout_s: float = _key("float", 0.1)
     max_missed_replies: int = _key("int", 1)  # consecutive missed replies of one motor before damping
+    # an intermittent motor: more than this fraction of one motor's last MISSED_WINDOW replies missed
+    max_missed_fraction: float = _key("float", 0.1)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -352,6 +354,8 @@ def _check(c: DeployConfig) -> None:
     for name, value in positive.items():
         if value <= 0:
             bad(f"{name} = {value} must be positive")
+    if not 0.0 <= c.safety.max_missed_fraction < 1.0:
+        bad(f"safety.max_missed_fraction = {c.safety.max_missed_fraction} must lie in [0, 1)")
     try:
         c.command_bounds
     except ValueError as exc:

@@ -23,6 +23,9 @@ from robot.errors import BusError, MotorFault, MotorTimeout
 log = logging.getLogger(__name__)
 
 DEFAULT_REPLY_TIMEOUT_S = 0.005
+# An error storm (a loose cable, a wrong bitrate) can bring thousands of error frames a second: they
+# are counted always, and logged at most once per ERROR_LOG_INTERVAL_S per bus with the count since.
+ERROR_LOG_INTERVAL_S = 1.0
 
 
 @dataclasses.dataclass
@@ -60,8 +63,12 @@ class CyberGearBus:
         self.ranges = ranges
         self.reply_timeout_s = reply_timeout_s
         self.name = name
-        self.dropped_frames = 0
+        self.dropped_frames = 0  # frames that are not CyberGear frames (standard id, wrong DLC, FD, remote)
         self.error_frames = 0
+        self.send_failures = 0
+        self.errors_logged = 0
+        self._unlogged_errors = 0
+        self._next_error_log = 0.0
         self._reports: list[cgp.FaultReport] = []
 
     # ----- raw I/O ----------------------------------------------------------------------------
@@ -71,7 +78,27 @@ class CyberGearBus:
         try:
             self.bus.send(msg, timeout=self.reply_timeout_s)
         except can.CanError as exc:
+            self.send_failures += 1
             raise BusError(f"{self.name}: send failed: {exc}") from exc
+
+    def _error_frame(self, msg: can.Message) -> None:
+        """Count an error frame; log it unless one was logged within ERROR_LOG_INTERVAL_S."""
+        self.error_frames += 1
+        self._unlogged_errors += 1
+        now = time.monotonic()
+        if now >= self._next_error_log:
+            more = f" ({self._unlogged_errors} since the last report)" if self.errors_logged else ""
+            log.warning("%s: CAN error frame %s%s; %d error frames so far", self.name, msg, more,
+                        self.error_frames)
+            self.errors_logged += 1
+            self._unlogged_errors = 0
+            self._next_error_log = now + ERROR_LOG_INTERVAL_S
+
+    @property
+    def counters(self) -> dict[str, int]:
+        """Error frames, dropped (non-CyberGear) frames and failed sends on this bus so far."""
+        return {"error_frames": self.error_frames, "dropped_frames": self.dropped_frames,
+                "send_failures": self.send_failures}
 
     def receive(self, timeout: float) -> cg.Frame | None:
         """The next valid CyberGear frame within `timeout` s, or None. Invalid frames are dropped."""
@@ -85,8 +112,7 @@ class CyberGearBus:
             if msg is None:
                 return None
             if msg.is_error_frame:
-                self.error_frames += 1
-                log.warning("%s: CAN error frame %s", self.name, msg)
+                self._error_frame(msg)
             elif not msg.is_extended_id or msg.is_remote_frame or msg.is_fd or msg.dlc != 8:
                 self.dropped_frames += 1
             else:

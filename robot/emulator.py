@@ -6,6 +6,15 @@ parameter), keeps each motor's enable state, mode, zero and parameters, and hand
 operation-control targets to a pluggable `Plant`. Faults are injected for tests: status fault bits,
 over-temperature, a motor that stops answering, an unsolicited type-21 fault report.
 
+As strict as a motor, and it never dies: a frame a motor would not act on (a standard id, a remote,
+error or FD frame, a frame with DLC < 8, an unknown type, an out-of-range parameter value, an
+unknown parameter, a type 7 to an out-of-range or taken id) gets no reply or changes nothing, is
+counted in `invalid_frames`/`refused_writes`, and the next request is answered as usual; a serving
+thread never exits on a frame or a bus error, only on `stop()`. The one exception to DLC 8 is the
+type-0 id probe, answered at any DLC (third-party drivers send it with DLC 1). Replies go to the host id the request carried in bits
+15..8 (type 1 carries the torque there, so its reply goes to `host_id`, the CAN_MASTER); type 20
+stops the motor like type 4. Both are unconfirmed firmware behaviour (docs/robot.md, firmware notes).
+
 Physics advances only in `advance(dt)` (driven by a simulated clock), so a run is reproducible;
 replies use the state at the moment the request is handled. Each bus is served by its own thread
 (`start`/`stop`), or synchronously with `process_pending` in low-level tests.
@@ -15,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import math
 import threading
 from typing import Sequence
 
@@ -27,6 +37,15 @@ from robot.plant import JointTargets, Plant
 
 log = logging.getLogger(__name__)
 
+EMERGENCY_STOP = 20  # reverse-engineered type 20 [GR], handled like type 4 (unconfirmed)
+# Data bytes a request needs before the motor can act on it (shorter frames get no reply).
+# The manual sends DLC 8 always; only the type-0 id probe is answered at any DLC (third-party drivers
+# send it with DLC 1, and a probe changes nothing).
+_PAYLOAD_BYTES = {int(t): 8 for t in (cg.CommType.OPERATION, cg.CommType.ENABLE, cg.CommType.STOP,
+                                      cg.CommType.SET_ZERO, cg.CommType.SET_CAN_ID, cg.CommType.READ_PARAM,
+                                      cg.CommType.WRITE_PARAM, cg.CommType.SET_BITRATE, EMERGENCY_STOP)}
+_PAYLOAD_BYTES[int(cg.CommType.GET_ID)] = 0
+_RUN_MODES = (0, 1, 2, 3, 4, 7)  # 4 (return to zero) and 7 (quick move) per [GR] only
 OVER_TEMP_LIMIT_C = 80.0  # firmware default motorOverTemp
 _DAMPING_KP = 1e-6
 _DEFAULT_PARAMS = {
@@ -56,6 +75,8 @@ class EmulatedMotor:
     replies_sent: int = 0
     damped_since: float | None = None  # sim time of the first damping command (Kp = 0, τ = 0)
     enabled_at: float | None = None
+    enable_fault_bits: int = 0  # injected: the motor refuses to enter run mode with these status bits
+    frozen_params: set = dataclasses.field(default_factory=set)  # injected: writes to these are ignored
 
     @property
     def uid(self) -> bytes:
@@ -96,6 +117,8 @@ class EmulatedRobot:
         self.motors: list[list[EmulatedMotor]] = []
         index = 0
         for leg, ids in enumerate(motor_ids):
+            if len(set(ids)) != len(ids):
+                raise ValueError(f"leg {leg}: motor ids {list(ids)} repeat an id on one bus")
             row = []
             for j, m in enumerate(ids):
                 cg.check_motor_id(m)
@@ -104,6 +127,8 @@ class EmulatedRobot:
             self.motors.append(row)
         self.buses = [can.Bus(interface="virtual", channel=ch, receive_own_messages=False) for ch in channels]
         self.invalid_frames = 0
+        self.refused_writes = 0
+        self.handler_errors = 0
         self.time = 0.0
         self._lock = threading.RLock()
         self._threads: list[threading.Thread] = []
@@ -136,21 +161,34 @@ class EmulatedRobot:
         self.stop()
 
     def _serve(self, leg: int) -> None:
+        """Answer frames until `stop()`; no frame and no bus error ends the thread."""
         bus = self.buses[leg]
         while self._running.is_set():
             try:
                 msg = bus.recv(0.02)
-            except can.CanError:
-                return
+            except can.CanError as exc:
+                if not self._running.is_set():
+                    return
+                log.warning("emulator %s: receive failed: %s", self.channels[leg], exc)
+                self._running.wait(0.01)
+                continue
             if msg is not None:
-                self.handle(leg, msg)
+                self._handle_safely(leg, msg)
+
+    def _handle_safely(self, leg: int, msg: can.Message) -> None:
+        try:
+            self.handle(leg, msg)
+        except Exception as exc:  # a bug on one frame costs that reply, never the thread
+            self.handler_errors += 1
+            log.error("emulator %s: frame %s not handled: %s: %s", self.channels[leg], msg,
+                      type(exc).__name__, exc)
 
     def process_pending(self) -> int:
         """Handle every frame already waiting on every bus (for tests without threads)."""
         count = 0
         for leg, bus in enumerate(self.buses):
             while (msg := bus.recv(0.0)) is not None:
-                self.handle(leg, msg)
+                self._handle_safely(leg, msg)
                 count += 1
         return count
 
@@ -170,6 +208,16 @@ class EmulatedRobot:
         """Set type-2 status fault bits (cg.FAULT_*) until a stop with clear-faults."""
         with self._lock:
             self.motor(motor_id, leg).injected_faults |= bits
+
+    def fail_enable(self, motor_id: int, bits: int = cg.FAULT_NOT_CALIBRATED, leg: int | None = None) -> None:
+        """Make a motor refuse type 3: it stays in reset mode and answers with `bits` set."""
+        with self._lock:
+            self.motor(motor_id, leg).enable_fault_bits = bits
+
+    def freeze_param(self, motor_id: int, name: str, leg: int | None = None) -> None:
+        """Make a motor ignore writes to parameter `name` (the read-back shows the old value)."""
+        with self._lock:
+            self.motor(motor_id, leg).frozen_params.add(name)
 
     def set_silent(self, motor_id: int, silent: bool = True, leg: int | None = None) -> None:
         """Make a motor stop answering (a cut cable, a dead driver)."""
@@ -217,28 +265,39 @@ class EmulatedRobot:
         except can.CanError as exc:
             log.warning("emulator %s: send failed: %s", self.channels[leg], exc)
 
-    def _feedback(self, m: EmulatedMotor) -> cg.Frame:
+    def _feedback(self, m: EmulatedMotor, host_id: int | None = None) -> cg.Frame:
         st = self.plant.state()
         i = m.joint
         temp = float(st.temperature_c[i]) if m.temperature_override_c is None else m.temperature_override_c
-        faults = m.injected_faults | (cg.FAULT_OVER_TEMP if temp >= OVER_TEMP_LIMIT_C else 0)
+        faults = (m.injected_faults | m.enable_fault_bits
+                  | (cg.FAULT_OVER_TEMP if temp >= OVER_TEMP_LIMIT_C else 0))
         fb = cg.Feedback(
-            motor_id=m.motor_id, host_id=self.host_id, mode=int(m.mode),
+            motor_id=m.motor_id, host_id=self.host_id if host_id is None else host_id, mode=int(m.mode),
             faults=cg.FaultFlags.from_bits(faults),
             position=(st.q[i] - m.offset) / m.sign - m.zero, velocity=st.qd[i] / m.sign,
             torque=st.torque[i] / m.sign, temperature_c=temp,
         )
         return cg.encode_feedback(fb, self.ranges)
 
+    def _invalid(self, leg: int, why: str, msg: can.Message) -> None:
+        self.invalid_frames += 1
+        log.debug("emulator %s: %s: %s", self.channels[leg], why, msg)
+
     def handle(self, leg: int, msg: can.Message) -> None:
-        """Validate and answer one received frame."""
-        if (not msg.is_extended_id or msg.dlc != 8 or msg.is_error_frame or msg.is_remote_frame
-                or msg.is_fd):
-            self.invalid_frames += 1
-            log.debug("emulator %s: invalid frame %s", self.channels[leg], msg)
+        """Validate and answer one received frame (at most one reply)."""
+        if not msg.is_extended_id or msg.is_error_frame or msg.is_remote_frame or msg.is_fd:
+            self._invalid(leg, "not a classical extended data frame", msg)
             return
-        frame = cg.Frame(msg.arbitration_id, bytes(msg.data))
-        comm_type, _data2, dest = cg.split_id(frame.arbitration_id)
+        comm_type, data2, dest = cg.split_id(msg.arbitration_id)
+        data = bytes(msg.data)[:msg.dlc]
+        need = _PAYLOAD_BYTES.get(comm_type)
+        if need is None:
+            self._invalid(leg, f"unknown communication type {comm_type}", msg)
+            return
+        if len(data) < need:
+            self._invalid(leg, f"type {comm_type} needs {need} data bytes, got {len(data)}", msg)
+            return
+        frame = cg.Frame(msg.arbitration_id, (data + bytes(8))[:8])
         with self._lock:
             try:
                 m = self.motor(dest, leg)
@@ -247,37 +306,49 @@ class EmulatedRobot:
             m.frames_received += 1
             if m.silent:
                 return
-            reply = self._dispatch(m, comm_type, frame)
+            # replies go to the host id of the request (bits 15..8); type 1 carries torque there
+            host = self.host_id if comm_type == cg.CommType.OPERATION else data2 & 0xFF
+            if host == cg.UID_REPLY_DEST:
+                host = self.host_id
+            reply = self._dispatch(leg, m, comm_type, frame, host)
             if reply is not None:
                 m.replies_sent += 1
                 self._send(leg, reply)
 
-    def _dispatch(self, m: EmulatedMotor, comm_type: int, frame: cg.Frame) -> cg.Frame | None:
+    def _dispatch(self, leg: int, m: EmulatedMotor, comm_type: int, frame: cg.Frame,
+                  host: int) -> cg.Frame | None:
         if comm_type == cg.CommType.GET_ID:
             return cg.encode_uid_reply(m.motor_id, m.uid)
         if comm_type == cg.CommType.OPERATION:
             self._operate(m, cg.decode_operation(frame, self.ranges)[1])
         elif comm_type == cg.CommType.ENABLE:
-            if not m.enabled:
+            if not m.enabled and not m.enable_fault_bits:
                 m.mode, m.enabled_at, m.damped_since = cg.Mode.RUN, self.time, None
-        elif comm_type == cg.CommType.STOP:
+        elif comm_type in (cg.CommType.STOP, EMERGENCY_STOP):
             m.mode, m.command = cg.Mode.RESET, None
-            if frame.data[0] == 1:
+            if comm_type == cg.CommType.STOP and frame.data[0] == 1:
                 m.injected_faults = 0
         elif comm_type == cg.CommType.SET_ZERO:
             if frame.data[0] == 1:
                 st = self.plant.state()
                 m.zero = (st.q[m.joint] - m.offset) / m.sign
         elif comm_type in (cg.CommType.READ_PARAM, cg.CommType.WRITE_PARAM):
-            return self._param(m, comm_type, frame)
+            return self._param(m, comm_type, frame, host)
         elif comm_type == cg.CommType.SET_CAN_ID:
-            m.motor_id = (frame.arbitration_id >> 16) & 0xFF
+            new_id = (frame.arbitration_id >> 16) & 0xFF
+            taken = any(o.motor_id == new_id for o in self.motors[leg] if o is not m)
+            if new_id > cg.MAX_MOTOR_ID or taken:
+                self.refused_writes += 1
+                log.warning("emulator %s: motor %d: CAN id %d refused (%s)", self.channels[leg], m.motor_id,
+                            new_id, "taken on this bus" if taken else f"outside 0..{cg.MAX_MOTOR_ID}")
+                return None
+            m.motor_id = new_id
             return cg.encode_uid_reply(m.motor_id, m.uid)
         elif comm_type == cg.CommType.SET_BITRATE:
             return cg.encode_uid_reply(m.motor_id, m.uid)
         else:
             return None
-        return self._feedback(m)
+        return self._feedback(m, host)
 
     def _operate(self, m: EmulatedMotor, cmd: cg.OperationCommand) -> None:
         if not m.enabled:
@@ -289,19 +360,35 @@ class EmulatedRobot:
         elif not damping:
             m.damped_since = None
 
-    def _param(self, m: EmulatedMotor, comm_type: int, frame: cg.Frame) -> cg.Frame | None:
+    def _param(self, m: EmulatedMotor, comm_type: int, frame: cg.Frame, host: int) -> cg.Frame | None:
         _host, _motor, index, raw = cgp.decode_param_request(frame)
         p = cgp.PARAMS_BY_INDEX.get(index)
         if p is None:
+            self.invalid_frames += 1
             log.info("emulator: motor %d: unknown parameter %#06x, no reply", m.motor_id, index)
             return None
         if comm_type == cg.CommType.READ_PARAM:
-            return cgp.encode_param_reply(m.motor_id, self.host_id, p, self._param_value(m, p))
-        if not p.writable or (p.name == "run_mode" and m.enabled):
-            log.info("emulator: motor %d: write to %s refused", m.motor_id, p.name)
+            return cgp.encode_param_reply(m.motor_id, host, p, self._param_value(m, p))
+        value = p.unpack(raw)
+        why = None
+        if not p.writable:
+            why = "read-only"
+        elif p.name == "run_mode" and m.enabled:
+            why = "run mode changes only while stopped"
+        elif p.name == "run_mode" and value not in _RUN_MODES:
+            why = f"run mode {value} unknown"
+        elif isinstance(value, float) and not math.isfinite(value):
+            why = "not finite"
+        elif p.low is not None and p.high is not None and not p.low <= value <= p.high:
+            why = f"outside [{p.low}, {p.high}]"
+        elif p.name in m.frozen_params:
+            why = "ignored (injected)"
+        if why is None:
+            m.params[p.name] = value
         else:
-            m.params[p.name] = p.unpack(raw)
-        return self._feedback(m)
+            self.refused_writes += 1
+            log.info("emulator: motor %d: write %s = %r refused: %s", m.motor_id, p.name, value, why)
+        return self._feedback(m, host)
 
     def _param_value(self, m: EmulatedMotor, p: cgp.Param) -> float | int:
         st = self.plant.state()

@@ -173,32 +173,49 @@ def decode_reading(registers: dict[int, float | int]) -> PowerReading:
 
 
 class EnergyCounter:
-    """A monotonic energy total from the board's int32 µWh counter.
+    """A monotonic energy total from the board's int32 µWh counter, never counting energy twice.
 
-    A drop of more than half the int32 span is a wrap (add 2^32); a smaller drop is a board restart
-    (the new value is energy since then); a value pinned at INT32_MAX is saturation (logged).
+    The total grows by how far the counter passes the highest value seen since the last restart.
+    A drop of more than half the int32 span is a wrap (add 2^32). A drop of up to RESTART_DROP_UWH
+    below that high (regeneration: the board integrates V·I, and I < 0 when the legs back-drive the
+    motors; rounding) is no restart: nothing is added until the counter climbs past the high again,
+    so the stretch between is not counted twice. A larger drop is a board restart (the new value is
+    energy since then). A restart while the counter was below RESTART_DROP_UWH reads as regeneration
+    and can undercount by up to that much, never overcount. A value pinned at INT32_MAX is saturation.
     """
+
+    RESTART_DROP_UWH = 1_000_000  # 1 Wh = 3.6 kJ, far more than the legs can give back
 
     def __init__(self) -> None:
         self.total_uwh = 0
         self._last: int | None = None
+        self._high: int | None = None
         self.wraps = 0
         self.restarts = 0
+        self.decreases = 0
 
     def update(self, raw_uwh: int | None) -> float:
         """Feed one raw reading; returns the total in Wh."""
         if raw_uwh is None:
             return self.total_wh
-        if self._last is not None:
-            delta = raw_uwh - self._last
-            if delta < -(2**31):
-                delta += 2**32
+        if self._high is None:
+            self._high = raw_uwh
+        else:
+            assert self._last is not None
+            if raw_uwh - self._last < -(2**31):  # wrapped past INT32_MAX
                 self.wraps += 1
-            elif delta < 0:
-                delta = raw_uwh
+                self.total_uwh += max(raw_uwh + 2**32 - self._high, 0)
+                self._high = raw_uwh
+            elif raw_uwh >= self._high:
+                self.total_uwh += raw_uwh - self._high
+                self._high = raw_uwh
+            elif self._high - raw_uwh > self.RESTART_DROP_UWH:
                 self.restarts += 1
                 log.warning("power board energy counter restarted (%d -> %d µWh)", self._last, raw_uwh)
-            self.total_uwh += delta
+                self.total_uwh += raw_uwh
+                self._high = raw_uwh
+            elif raw_uwh < self._last:
+                self.decreases += 1  # regeneration or rounding: held at the high
         if raw_uwh == INT32_MAX:
             log.warning("power board energy counter saturated at %.0f Wh", INT32_MAX / 1e6)
         self._last = raw_uwh

@@ -60,6 +60,9 @@ class RunReport:
     overruns: int
     energy_wh: float | None
     commands_refused: int
+    missed_replies: dict[str, int] = dataclasses.field(default_factory=dict)  # "FL:can0 motor 2" -> count
+    can: dict[str, dict[str, int]] = dataclasses.field(default_factory=dict)  # bus -> error/dropped counts
+    torque_limit_nm: list[float] | None = None  # limit_torque read back from each motor at start
 
     def to_dict(self) -> dict[str, object]:
         d = dataclasses.asdict(self)
@@ -109,6 +112,8 @@ class Runtime:
         self.overruns = 0
         self._next_power: float | None = None
         self._last_cmds: list[dict[int, cg.OperationCommand]] = [{} for _ in hw.legs]
+        self.missed = np.zeros(ob.NUM_JOINTS, dtype=int)  # missed replies per joint (actuator order)
+        self.torque_limit_read: list[float] | None = None
 
     # ----- coordinates ------------------------------------------------------------------------
     def _joint(self, leg: int, k: int) -> int:
@@ -134,9 +139,11 @@ class Runtime:
         or False after tripping when enabling fails.
         """
         now = self.clock.now()
-        if not self._all_motors_answer(now) or not self._enable_all(now):
-            self._damp(now)
+        if not self._all_motors_answer(now) or not self._set_torque_limits(now):
+            self._damp(now)  # nothing is enabled yet
             return False
+        if not self._enable_all(now):
+            return False  # _enable_all stopped every motor
         self.q_start = self.q.copy()
         self._last_cmds = self._hold(self.q)  # hold the present pose until the first period
         self.started, self.t_start = True, now
@@ -159,17 +166,55 @@ class Runtime:
             self.safety.trip(now, sf.MOTOR_MISMATCH, "bundle motor ids do not answer: " + ", ".join(missing))
         return not missing
 
-    def _enable_all(self, now: float) -> bool:
+    def _set_torque_limits(self, now: float) -> bool:
+        """Write control.torque_limit to every motor's own limit_torque parameter (type 18, RAM) and
+        read it back (type 17), before anything is enabled; a motor that keeps another value trips
+        `motor_config`."""
+        limit = float(self.config.control.torque_limit)
+        read: list[float] = []
         kinds = {MotorFault: sf.MOTOR_FAULT, MotorTimeout: sf.MISSING_FEEDBACK, BusError: sf.CAN_ERROR}
+        for leg, bus in enumerate(self.hw.legs):
+            for m in bus.motor_ids:
+                where = f"{LEG_NAMES[leg]} ({bus.name}) motor {m}"
+                try:
+                    bus.write_param(m, "limit_torque", limit)
+                    value = float(bus.read_param(m, "limit_torque"))
+                except (MotorFault, MotorTimeout, BusError) as exc:
+                    self.safety.trip(now, kinds[type(exc)], f"setting limit_torque of {where}: {exc}")
+                    return False
+                if not abs(value - limit) <= 1e-3:
+                    self.safety.trip(now, sf.MOTOR_CONFIG, f"{where} reads back limit_torque {value:g} N·m "
+                                     f"after {limit:g} N·m was written")
+                    return False
+                read.append(value)
+        self.torque_limit_read = read
+        return True
+
+    def _enable_all(self, now: float) -> bool:
+        """Clear faults and enable every motor; if one fails, stop (type 4) every motor, those already
+        enabled included, so none is left in run mode."""
+        kinds = {MotorFault: sf.MOTOR_FAULT, MotorTimeout: sf.MISSING_FEEDBACK, BusError: sf.CAN_ERROR}
+        where = "?"
         try:
             for leg, bus in enumerate(self.hw.legs):
                 for m in bus.motor_ids:
+                    where = f"{LEG_NAMES[leg]} ({bus.name}) motor {m}"
                     bus.stop(m, clear_faults=True)
                     self._store_feedback(leg, bus.enable(m))
         except (MotorFault, MotorTimeout, BusError) as exc:
-            self.safety.trip(now, kinds[type(exc)], f"enable: {exc}")
+            self.safety.trip(now, kinds[type(exc)], f"enabling {where} failed: {exc}; stopping every motor")
+            self._stop_all()
             return False
         return True
+
+    def _stop_all(self) -> None:
+        """Type 4 to every motor; failures are logged, never raised."""
+        for bus in self.hw.legs:
+            for m in bus.motor_ids:
+                try:
+                    bus.stop(m)
+                except (MotorTimeout, MotorFault, BusError) as exc:
+                    log.warning("stop %s motor %d: %s", bus.name, m, exc)
 
     def _hold(self, q: np.ndarray) -> list[dict[int, cg.OperationCommand]]:
         """Commands that hold joint positions `q` with the bundle's gains and no feed-forward."""
@@ -205,7 +250,10 @@ class Runtime:
                     self.safety.check_feedback(now, where, fb)
             if check:
                 for m in commands[leg]:
-                    self.safety.count_reply(now, where, leg, m, m in result.feedback)
+                    answered = m in result.feedback
+                    if not answered:
+                        self.missed[self._joint(leg, bus.motor_ids.index(m))] += 1
+                    self.safety.count_reply(now, where, leg, m, answered)
                 for rep in result.fault_reports:
                     what = ", ".join(rep.names()) or hex(rep.fault_word)
                     detail = f"{where} fault report from {rep.source}/{rep.dest}: {what}"
@@ -248,16 +296,35 @@ class Runtime:
             alpha = elapsed / ramp
             self.q_des = np.clip((1 - alpha) * self.q_start + alpha * self.standing, self.lower, self.upper)
         else:
-            action = np.asarray(self.policy(ob.flat(self.history)), dtype=float)
-            if action.shape != (ob.NUM_JOINTS,) or not np.all(np.isfinite(action)):
-                self.safety.trip(now, sf.POLICY_OUTPUT, f"policy output {action!r} is not 12 finite numbers")
-                return
+            action = self._run_policy(now)
+            if action is None:
+                return  # tripped; the raw output never enters self.action (the next observation)
             self.action = action
             self.q_des = np.clip(self.standing + self.scale * action, self.lower, self.upper)
         s = self.config.spring
         ff = spring_feedforward(np, self.q, self.design[3], self.design[4], s.gain, s.c_s)
         lim = self.config.control.torque_limit
         self.tau_ff = np.clip(ff, -lim, lim)
+
+    def _run_policy(self, now: float) -> np.ndarray | None:
+        """The policy's action, or None after tripping `policy_output` (it raised, or returned
+        something other than 12 finite numbers in [-1, 1])."""
+        try:
+            action = np.asarray(self.policy(ob.flat(self.history)), dtype=float)
+        except Exception as exc:  # any failure of the model is a fault, reported in one line
+            self.safety.trip(now, sf.POLICY_OUTPUT, f"policy raised {type(exc).__name__}: {exc}")
+            return None
+        if action.shape != (ob.NUM_JOINTS,) or not np.all(np.isfinite(action)):
+            text = np.array2string(action.reshape(-1)[:16], precision=3, threshold=16)
+            self.safety.trip(now, sf.POLICY_OUTPUT,
+                             f"policy output (shape {action.shape}) {text} is not 12 finite numbers")
+            return None
+        if np.max(np.abs(action)) > 1.0 + 1e-6:
+            worst = int(np.argmax(np.abs(action)))
+            self.safety.trip(now, sf.POLICY_OUTPUT, f"policy output {action[worst]:.4g} at actuator "
+                             f"{ob.ACTUATOR_NAMES[worst]} is outside [-1, 1]")
+            return None
+        return action
 
     def _commands(self) -> list[dict[int, cg.OperationCommand]]:
         return [{m: self._motor_command(i, self.q_des[i], self.kp[i], self.kd[i], self.tau_ff[i])
@@ -314,6 +381,9 @@ class Runtime:
             "voltage": None if power is None else power.voltage_v,
             "current": None if power is None else power.current_a,
             "loop_ms": round(self.loop_ms[-1], 3) if self.loop_ms else None,
+            "missed": self.missed.tolist(),
+            "error_frames": sum(b.error_frames for b in self.hw.legs),
+            "dropped_frames": sum(b.dropped_frames for b in self.hw.legs),
         })
 
     # ----- the loop -------------------------------------------------------------------------
@@ -355,12 +425,7 @@ class Runtime:
         while self.started and self.clock.now() < t_end - 1e-9:
             self._damp(self.clock.now())
             self.clock.sleep_until(self.clock.now() + self.period)
-        for bus in self.hw.legs:
-            for m in bus.motor_ids:
-                try:
-                    bus.stop(m)
-                except (MotorTimeout, MotorFault, BusError) as exc:
-                    log.warning("stop %s motor %d: %s", bus.name, m, exc)
+        self._stop_all()
         if self.hw.telemetry is not None:
             self.hw.telemetry.flush()
 
@@ -372,4 +437,9 @@ class Runtime:
             loop_ms_max=float(ms.max()), overruns=self.overruns,
             energy_wh=None if self.hw.power is None else self.hw.power.energy.total_wh,
             commands_refused=int(getattr(self.hw.commands, "refused", 0)),
+            missed_replies={f"{LEG_NAMES[leg]} ({bus.name}) motor {m}": int(self.missed[self._joint(leg, k)])
+                            for leg, bus in enumerate(self.hw.legs) for k, m in enumerate(bus.motor_ids)
+                            if self.missed[self._joint(leg, k)]},
+            can={bus.name: dict(getattr(bus, "counters", {})) for bus in self.hw.legs},
+            torque_limit_nm=self.torque_limit_read,
         )

@@ -8,6 +8,7 @@ later ones are recorded too.
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import logging
 import time
@@ -28,9 +29,13 @@ COMMAND_LOST = "command_lost"
 OVER_TEMPERATURE = "over_temperature"
 MOTOR_MISMATCH = "motor_mismatch"
 POLICY_OUTPUT = "policy_output"
+MOTOR_CONFIG = "motor_config"
 KINDS = (MOTOR_FAULT, MOTOR_MODE, MISSING_FEEDBACK, CAN_ERROR, IMU_LOST, COMMAND_LOST, OVER_TEMPERATURE,
-         MOTOR_MISMATCH, POLICY_OUTPUT)
+         MOTOR_MISMATCH, POLICY_OUTPUT, MOTOR_CONFIG)
 _MAX_RECORDS = 100
+# An intermittent motor is judged over its last MISSED_WINDOW requests (1 s at 50 Hz): more than
+# safety.max_missed_fraction of them missed trips `missing_feedback`, even with none missed twice in a row.
+MISSED_WINDOW = 50
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,6 +58,8 @@ class Safety:
         self.trips: list[Trip] = []
         self.on_trip = on_trip
         self._missed: dict[tuple[int, int], int] = {}
+        self._recent: dict[tuple[int, int], collections.deque[bool]] = {}
+        self.missed_total: dict[tuple[int, int], int] = {}
         self.tripped_wall: float | None = None
 
     @property
@@ -89,14 +96,24 @@ class Safety:
                       f"(limit {self.config.max_temperature_c:.1f} °C)")
 
     def count_reply(self, now: float, where: str, leg: int, motor_id: int, answered: bool) -> None:
-        """Consecutive missed replies per motor; more than `max_missed_replies` trips."""
+        """Missed replies per motor: more than `max_missed_replies` in a row trips, and so does more
+        than `max_missed_fraction` of the last `MISSED_WINDOW` (an intermittent motor)."""
         key = (leg, motor_id)
+        recent = self._recent.setdefault(key, collections.deque(maxlen=MISSED_WINDOW))
+        recent.append(not answered)
         if answered:
             self._missed[key] = 0
             return
+        self.missed_total[key] = self.missed_total.get(key, 0) + 1
         self._missed[key] = self._missed.get(key, 0) + 1
         if self._missed[key] > self.config.max_missed_replies:
             self.trip(now, MISSING_FEEDBACK, f"{where} motor {motor_id}: {self._missed[key]} replies missed")
+            return
+        in_window = sum(recent)
+        if in_window > self.config.max_missed_fraction * MISSED_WINDOW:
+            self.trip(now, MISSING_FEEDBACK, f"{where} motor {motor_id} answers intermittently: "
+                      f"{in_window} of its last {len(recent)} replies missed (limit "
+                      f"{self.config.max_missed_fraction:.0%} of {MISSED_WINDOW})")
 
 
 def damping_command(damping_kd: float, position: float = 0.0) -> cg.OperationCommand:
