@@ -77,6 +77,7 @@ class EmulatedMotor:
     enabled_at: float | None = None
     enable_fault_bits: int = 0  # injected: the motor refuses to enter run mode with these status bits
     frozen_params: set = dataclasses.field(default_factory=set)  # injected: writes to these are ignored
+    drop_every: int = 0  # injected: every n-th request gets no reply (an intermittent motor)
 
     @property
     def uid(self) -> bytes:
@@ -224,6 +225,12 @@ class EmulatedRobot:
         with self._lock:
             self.motor(motor_id, leg).silent = silent
 
+    def set_intermittent(self, motor_id: int, every: int, leg: int | None = None) -> None:
+        """From now on every `every`-th request to the motor goes unanswered (0: all answered)."""
+        with self._lock:
+            m = self.motor(motor_id, leg)
+            m.drop_every, m.frames_received = int(every), 0
+
     def set_temperature(self, motor_id: int, celsius: float | None, leg: int | None = None) -> None:
         """Override the reported temperature; at >= 80 °C the firmware sets its over-temp bit."""
         with self._lock:
@@ -304,7 +311,7 @@ class EmulatedRobot:
             except KeyError:
                 return  # not addressed to a motor on this bus
             m.frames_received += 1
-            if m.silent:
+            if m.silent or (m.drop_every and m.frames_received % m.drop_every == 0):
                 return
             # replies go to the host id of the request (bits 15..8); type 1 carries torque there
             host = self.host_id if comm_type == cg.CommType.OPERATION else data2 & 0xFF

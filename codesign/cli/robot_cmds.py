@@ -6,6 +6,7 @@ commands.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import math
@@ -13,13 +14,15 @@ from pathlib import Path
 from typing import Optional
 
 import typer
+from rich.markup import escape as _h  # help text goes through rich markup: keep [[schedule]] as written
 
 from codesign.cli._common import console, err_console, fail, refusals
 
 
 _CAN_HELP = "four channels FL,FR,RL,RR, e.g. can0,can1,can2,can3"
-_SCHEDULE_HELP = ("velocity commands: a TOML [[schedule]] file (t, vx, vy, yaw), a task file "
-                  "(codesign/tasks/*.toml) or a built-in task name (task1, task2)")
+_SCHEDULE_HELP = _h("velocity commands: a TOML [[schedule]] file (t, vx, vy, yaw), a task file "
+                    "(codesign/tasks/*.toml) or a built-in task name (task1, task2)")
+_LEGS_FILE_HELP = "the legs record (default $DOGGER_LEGS_FILE, else ~/.config/dogger/legs.toml)"
 
 
 def _load(bundle: Path):
@@ -44,24 +47,28 @@ def _probe_table(bundle_cfg, legs) -> int:
 
     from robot.errors import MotorFault, MotorTimeout
 
+    limit = float(bundle_cfg.control.torque_limit)
     table = Table(title="motors")
-    for col in ("leg", "bus", "motor id", "answers", "mechPos (rad)", "joint (rad)"):
+    for col in ("leg", "bus", "motor id", "answers", "mechPos (rad)", "joint (rad)",
+                f"limit_torque (N·m; run sets {limit:g})"):
         table.add_column(col)
     missing = 0
     for leg, bus in enumerate(legs):
         for k, (m, ok) in enumerate(bus.probe().items()):
             missing += not ok
-            pos = joint = "n/a"
+            pos = joint = torque = "n/a"
             if ok:
                 try:
                     raw = float(bus.read_param(m, "mechPos"))
                     i = 3 * leg + k
                     pos = f"{raw:+.4f}"
                     joint = f"{bundle_cfg.can.motor_sign[i] * raw + bundle_cfg.can.zero_offset[i]:+.4f}"
+                    value = float(bus.read_param(m, "limit_torque"))
+                    torque = f"{value:g}" if abs(value - limit) <= 1e-3 else f"[yellow]{value:g}[/]"
                 except (MotorTimeout, MotorFault):
                     pass
             answer = "[green]yes[/]" if ok else "[red]NO[/]"
-            table.add_row(LEG_NAMES[leg], bus.name, str(m), answer, pos, joint)
+            table.add_row(LEG_NAMES[leg], bus.name, str(m), answer, pos, joint, torque)
     console.print(table)
     return missing
 
@@ -88,10 +95,9 @@ def check(
         if can_channels is not None and emulate:
             fail("give either --can or --emulate, not both")
         if emulate:
-            from robot.plant import FirstOrderPlant
             from robot.sim import build_emulated
 
-            setup = build_emulated(cfg, FirstOrderPlant(12), _NullCommands(), power_board=False)
+            setup = build_emulated(cfg, _emulated_plant(b), _NullCommands(), power_board=False)
             legs, close = setup.hardware.legs, setup.close
         else:
             legs = open_legs(cfg, parse_channels(can_channels), interface)
@@ -107,6 +113,27 @@ def check(
         fail(f"{missing} motor(s) of the bundle do not answer; "
              "check ids, wiring and deploy.toml can.motor_ids", 1)
     console.print("[green]ok[/] every motor answers")
+
+
+def _emulated_plant(b):
+    """The bundle's MuJoCo model at its start pose, so `check --emulate` shows real joint angles;
+    without mujoco (the robot's base install) a plant at the standing pose, said so."""
+    from robot.plant import FirstOrderPlant
+
+    cfg = b.config
+    try:
+        import mujoco  # noqa: F401
+    except ImportError:
+        console.print("mujoco is not installed (pip install 'dogger-codesign[sim]'): the emulated "
+                      "motors sit at the bundle's standing pose")
+        return FirstOrderPlant(12, q0=cfg.action.standing_pose)
+    from robot.mujoco_plant import MujocoPlant
+
+    m = cfg.model
+    plant = MujocoPlant(b.model_path, m.actuators, imu_quat_sensor=m.imu_quat_sensor,
+                        imu_gyro_sensor=m.imu_gyro_sensor, torso_body=m.torso_body, power=cfg.power_model)
+    console.print(f"emulated motors on {b.model_path.relative_to(b.root)} at its start pose")
+    return plant
 
 
 class _NullCommands:
@@ -172,43 +199,97 @@ def run(
     seconds: Optional[float] = typer.Option(None, help="stop after this many seconds"),
     telemetry_port: Optional[int] = typer.Option(None, help="telemetry TCP port (default deploy.toml)"),
     telemetry_file: Optional[Path] = typer.Option(None, help="also append telemetry to this JSON-lines file"),
+    legs_file: Optional[Path] = typer.Option(None, "--legs-file", help=_LEGS_FILE_HELP),
+    other_legs: bool = typer.Option(False, "--other-legs",
+                                    help="run a bundle trained for other legs than the record's (on purpose)"),
 ) -> None:
-    """Run the bundle's policy on the robot at 50 Hz (Ctrl-C damps and stops the motors)."""
+    """Run the bundle's policy on the robot at 50 Hz (Ctrl-C damps and stops the motors).
+
+    Refuses a bundle whose design is not the legs record's (dogger robot legs) unless --other-legs.
+    """
     import signal
     import threading
 
     from robot.bundle import OnnxPolicy
     from robot.clock import RealClock
     from robot.hardware import open_imu, open_legs, open_power_board, parse_channels
+    from robot.legs import check_legs, default_path
     from robot.runtime import Hardware, Runtime
     from robot.telemetry import FileSink, TcpTelemetrySink, Telemetry
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
-    with refusals():
-        b = _load(bundle)
-        cfg = b.config
-        channels = parse_channels(can_channels)
-        legs = open_legs(cfg, channels, interface)  # every bus opens before any motor is enabled
-        clock = RealClock()
-        commands = _command_source(cfg, clock, schedule, tcp, seed)
-        imu = open_imu(cfg)
-        sinks = [TcpTelemetrySink("0.0.0.0", telemetry_port or cfg.telemetry.port)]
-        if telemetry_file is not None:
-            sinks.append(FileSink(telemetry_file))
-        telemetry = Telemetry(sinks, cfg.telemetry.rate_hz, cfg.telemetry.batch_s)
-        hw = Hardware(legs, imu, commands, open_power_board(cfg), telemetry)
-        runtime = Runtime(cfg, OnnxPolicy(b.policy_path), hw, clock)
-    stop = threading.Event()
-    signal.signal(signal.SIGINT, lambda *_: stop.set())
-    try:
+    with contextlib.ExitStack() as opened:  # whatever was opened is closed, on any failure too
+        with refusals():
+            b = _load(bundle)
+            cfg = b.config
+            channels = parse_channels(can_channels)
+            path = legs_file or default_path()
+            if other_legs:
+                err_console.print(f"warning: --other-legs: not checking the legs record {path}")
+            else:
+                check_legs(path, cfg.design.vector)
+            legs = open_legs(cfg, channels, interface)  # every bus opens before any motor is enabled
+            for leg in legs:
+                opened.callback(leg.bus.shutdown)
+            clock = RealClock()
+            commands = _command_source(cfg, clock, schedule, tcp, seed)
+            if hasattr(commands, "close"):
+                opened.callback(commands.close)
+            imu = open_imu(cfg)
+            if hasattr(imu, "close"):
+                opened.callback(imu.close)
+            power = open_power_board(cfg)
+            if power is not None:
+                opened.callback(power.bus.shutdown)
+            sinks = []
+            opened.callback(lambda: [sink.close() for sink in sinks])
+            sinks.append(TcpTelemetrySink("0.0.0.0", telemetry_port or cfg.telemetry.port))
+            if telemetry_file is not None:
+                sinks.append(FileSink(telemetry_file))
+            telemetry = Telemetry(list(sinks), cfg.telemetry.rate_hz, cfg.telemetry.batch_s)
+            sinks.clear()  # telemetry.close closes them from now on
+            opened.callback(telemetry.close)
+            hw = Hardware(legs, imu, commands, power, telemetry)
+            runtime = Runtime(cfg, OnnxPolicy(b.policy_path), hw, clock)
+        stop = threading.Event()
+        signal.signal(signal.SIGINT, lambda *_: stop.set())
         report = runtime.run(seconds, stop=stop)
-    finally:
-        telemetry.close()
-        if hasattr(commands, "close"):
-            commands.close()
     _print_run(report)
     if report.trips:
         raise typer.Exit(1)
+
+
+def legs(
+    design: str = typer.Option(..., "--design", help="the legs fitted: a name (d1n, d2n, d1star, d2star), "
+                               "five numbers λ1,λ2,λ3,ø,o, or a bundle directory (its design)"),
+    legs_file: Optional[Path] = typer.Option(None, "--legs-file", help=_LEGS_FILE_HELP),
+    note: str = typer.Option("", help="free text kept in the record (who fitted them, print batch)"),
+) -> None:
+    """Record the legs fitted to this robot; `robot run` then refuses bundles for other legs."""
+    from robot.legs import default_path, read_legs, same_design, write_legs
+
+    with refusals():
+        vector = _design_vector(design)
+        path = legs_file or default_path()
+        try:
+            before = read_legs(path)
+        except ValueError:
+            before = None  # a damaged record is replaced
+        write_legs(path, vector, note)
+    change = "" if before is None or same_design(before, vector) else f" (was {before})"
+    console.print(f"[green]ok[/] legs {vector} recorded in {path}{change}")
+
+
+def _design_vector(text: str) -> list[float]:
+    """A design name, five numbers or a bundle directory -> the 5-vector (checked against the box)."""
+    from geometry.design import Design
+
+    path = Path(text)
+    if path.is_dir():
+        vector = list(_load(path).config.design.vector)
+        Design.from_vector(vector)  # refuses a design outside the box
+        return vector
+    return [float(v) for v in Design.parse(text).as_vector()]
 
 
 def _sim_model(b, model: Optional[str], task) -> Path:
@@ -232,6 +313,12 @@ def _print_run(report) -> None:
     console.print(f"ticks {report.ticks}, {report.duration_s:.2f} s, loop p50 {report.loop_ms_p50:.2f} ms, "
                   f"p99 {report.loop_ms_p99:.2f} ms, overruns {report.overruns}, "
                   f"refused commands {report.commands_refused}")
+    missed = ", ".join(f"{k}: {v}" for k, v in report.missed_replies.items()) or "none"
+    errors = sum(c.get("error_frames", 0) for c in report.can.values())
+    dropped = sum(c.get("dropped_frames", 0) for c in report.can.values())
+    failed = sum(c.get("send_failures", 0) for c in report.can.values())
+    console.print(f"missed replies: {missed}; CAN error frames {errors}, dropped frames {dropped}, "
+                  f"failed sends {failed}")
     for t in report.trips[:5]:
         err_console.print(f"[bold red]safety:[/] t={t.time:.3f} s {t.kind}: {t.detail}")
 
@@ -279,5 +366,6 @@ def register(app: typer.Typer) -> None:
                             no_args_is_help=True)
     robot_app.command("check")(check)
     robot_app.command("run")(run)
+    robot_app.command("legs")(legs)
     robot_app.command("sim")(sim)
     app.add_typer(robot_app, name="robot")

@@ -48,10 +48,11 @@ def test_run_with_unknown_can_channels_refuses_before_any_motor(make_bundle, tmp
     sched = tmp_path / "s.toml"
     sched.write_text(SCHEDULE)
     result = runner.invoke(app, ["robot", "run", str(make_bundle()), "--can", "nocan0,nocan1,nocan2,nocan3",
-                                 "--schedule", str(sched)])
+                                 "--schedule", str(sched), "--other-legs"])
     assert result.exit_code == 2
     assert has(result.output, "nocan0") and has(result.output, "error")
-    result = runner.invoke(app, ["robot", "run", str(make_bundle("b2")), "--can", "can0,can1", "--schedule", str(sched)])
+    result = runner.invoke(app, ["robot", "run", str(make_bundle("b2")), "--can", "can0,can1", "--schedule", str(sched),
+                                 "--other-legs"])
     assert result.exit_code == 2 and has(result.output, "4 distinct channels")
 
 

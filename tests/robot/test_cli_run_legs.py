@@ -1,0 +1,118 @@
+"""`dogger robot legs|run|check` as a user meets them: the legs record, start failures that close what
+they opened, the torque limit and real joint angles in `check`."""
+
+import can
+import pytest
+from typer.testing import CliRunner
+
+from codesign.cli import app
+from robot import hardware
+
+runner = CliRunner()
+SCHEDULE = "[[schedule]]\nt = 0\nvx = 0\nvy = 0\nyaw = 0\n[[schedule]]\nt = 1.0\nvx = 0\nvy = 0\nyaw = 0\n"
+VIRTUAL = ["--interface", "virtual", "--can", "vleg0,vleg1,vleg2,vleg3"]
+
+
+def has(output: str, text: str) -> bool:
+    return "".join(text.split()) in "".join(output.split())
+
+
+@pytest.fixture
+def opened(monkeypatch):
+    """Every bus `robot run` opens, to check that each was shut down."""
+    buses: list[can.BusABC] = []
+    real = hardware.open_bus
+
+    def recording(interface, channel, *, fd=False):
+        bus = real(interface, channel, fd=fd)
+        buses.append(bus)
+        return bus
+
+    monkeypatch.setattr(hardware, "open_bus", recording)
+    return buses
+
+
+@pytest.fixture
+def sched(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(SCHEDULE)
+    return path
+
+
+def _run(bundle, sched, legs_file, *extra):
+    return runner.invoke(app, ["robot", "run", str(bundle), *VIRTUAL, "--schedule", str(sched),
+                               "--legs-file", str(legs_file), *extra])
+
+
+def test_legs_record_then_run_refuses_a_bundle_for_other_legs(make_bundle, tmp_path, sched, opened):
+    legs_file = tmp_path / "legs.toml"
+    result = runner.invoke(app, ["robot", "legs", "--design", "d2n", "--legs-file", str(legs_file)])
+    assert result.exit_code == 0, result.output
+    assert "dogger-legs-1" in legs_file.read_text() and "25.0" in legs_file.read_text()
+    bundle = make_bundle()  # trained for d1n
+    result = _run(bundle, sched, legs_file)
+    assert result.exit_code == 2 and has(result.output, "the bundle is for design [1.0, 1.0, 1.0, 0.0, 0.0]")
+    assert has(result.output, "--other-legs") and "Traceback" not in result.output
+    assert opened == []  # refused before any bus was opened
+    result = _run(bundle, sched, tmp_path / "none.toml")
+    assert result.exit_code == 2 and has(result.output, "no legs record") and opened == []
+    # told explicitly: it goes on (and stops at the IMU, which this machine has not got)
+    result = _run(bundle, sched, legs_file, "--other-legs")
+    assert has(result.output, "--other-legs: not checking") and len(opened) == 4
+
+
+def test_legs_takes_a_bundle_and_refuses_a_design_outside_the_box(make_bundle, tmp_path, sched, opened):
+    legs_file = tmp_path / "legs.toml"
+    bundle = make_bundle()
+    assert runner.invoke(app, ["robot", "legs", "--design", str(bundle), "--legs-file", str(legs_file)]).exit_code == 0
+    result = runner.invoke(app, ["robot", "legs", "--design", "2.0,1,1,0,0", "--legs-file", str(tmp_path / "x.toml")])
+    assert result.exit_code == 2 and not (tmp_path / "x.toml").exists() and "Traceback" not in result.output
+    result = _run(bundle, sched, legs_file)
+    assert result.exit_code == 2 and has(result.output, "smbus2")  # past the legs check, at the IMU
+
+
+def test_a_start_failure_closes_every_bus_already_opened(make_bundle, tmp_path, sched, opened):
+    legs_file = tmp_path / "legs.toml"
+    bundle = make_bundle()
+    runner.invoke(app, ["robot", "legs", "--design", "d1n", "--legs-file", str(legs_file)])
+    result = _run(bundle, sched, legs_file)  # the IMU cannot open (no smbus2 here)
+    assert result.exit_code == 2 and has(result.output, "smbus2") and "Traceback" not in result.output
+    assert len(opened) == 4 and all(bus._is_shutdown for bus in opened)
+
+
+def test_a_failing_telemetry_port_closes_the_buses_and_the_imu(make_bundle, tmp_path, sched, opened, monkeypatch):
+    import socket
+
+    class FakeImu:
+        closed = False
+
+        def read(self, now):
+            raise AssertionError("never read")
+
+        def close(self):
+            FakeImu.closed = True
+
+    monkeypatch.setattr(hardware, "open_imu", lambda cfg: FakeImu())
+    legs_file = tmp_path / "legs.toml"
+    runner.invoke(app, ["robot", "legs", "--design", "d1n", "--legs-file", str(legs_file)])
+    taken = socket.socket()
+    taken.bind(("0.0.0.0", 0))
+    taken.listen()
+    try:
+        result = _run(make_bundle(), sched, legs_file, "--telemetry-port", str(taken.getsockname()[1]))
+    finally:
+        taken.close()
+    assert result.exit_code == 2 and "Traceback" not in result.output
+    assert FakeImu.closed and len(opened) == 4 and all(bus._is_shutdown for bus in opened)
+
+
+def test_check_emulate_shows_the_motors_torque_limit_and_real_joint_angles(make_bundle, kit):
+    result = runner.invoke(app, ["robot", "check", str(make_bundle(control={"torque_limit": 9.0})), "--emulate"],
+                           env={"COLUMNS": "200"})
+    assert result.exit_code == 0, result.output
+    assert "run sets 9" in result.output and "at its start pose" in result.output
+    rows = [line for line in result.output.splitlines() if "FL:can0" in line]
+    assert len(rows) == 3
+    joints = [float(r.split("│")[6]) for r in rows]  # the test model starts at its standing pose
+    assert joints == pytest.approx(kit.standing[:3], abs=2e-3)
+    assert all(r.split("│")[7].strip() == "12" for r in rows)  # firmware default until run writes 9
