@@ -133,8 +133,16 @@ def build_onnx(policy_arrays: Mapping[str, Any]) -> bytes:
         initializer=inits,
     )
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", OPSET)],
-                              producer_name="dogger-codesign")
+                              producer_name="dogger-codesign",
+                              producer_version=_versions().get("dogger-codesign", "unknown"))
     model.ir_version = IR_VERSION
+    hidden = [int(w.shape[1]) for w, _ in layers[:-1]]
+    contract = rb.onnx_contract(hidden)
+    for key, value in contract.items():
+        entry = model.metadata_props.add()
+        entry.key, entry.value = key, value
+    model.doc_string = rb.contract_doc(contract)
+    graph.doc_string = model.doc_string
     onnx.checker.check_model(model)
     return model.SerializeToString()
 
@@ -163,15 +171,21 @@ def _versions() -> dict[str, str]:
 
 
 def write_manifest(root: Path, config: DeployConfig) -> dict[str, Any]:
+    """manifest.json: the design (and the box it must lie in), the observation layout, versions, the
+    sha256 of every file, and its own digest over all of that (`robot.bundle.manifest_digest`)."""
+    from geometry.design import BOX_HIGH, BOX_LOW
+
     manifest = {
         "format": BUNDLE_FORMAT,
         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "design": list(config.design.vector),
+        "design_space": {"low": [float(v) for v in BOX_LOW], "high": [float(v) for v in BOX_HIGH]},
         "observation": config.observation.to_dict(),
         "versions": _versions(),
         "files": rb.checksums(root),
     }
-    (root / rb.MANIFEST_FILE).write_text(json.dumps(manifest, indent=2) + "\n")
+    manifest[rb.MANIFEST_DIGEST_KEY] = rb.manifest_digest(manifest)
+    (root / rb.MANIFEST_FILE).write_text(rb.manifest_text(manifest))
     return manifest
 
 

@@ -217,15 +217,19 @@ class CyberGearBus:
         reply = self.request(cg.encode_get_id(motor_id, self.host_id), motor_id, cg.CommType.GET_ID)
         return cg.decode_uid_reply(reply)[1]
 
-    def probe(self, motor_ids: Iterable[int] | None = None) -> dict[int, bool]:
-        """Which of the expected motors answer a type-0 request (no motor is enabled)."""
+    def probe(self, motor_ids: Iterable[int] | None = None, attempts: int = 2) -> dict[int, bool]:
+        """Which of the expected motors answer a type-0 request within `attempts` tries (a reply lost
+        once is not a missing motor); no motor is enabled."""
         out: dict[int, bool] = {}
         for m in self.motor_ids if motor_ids is None else motor_ids:
-            try:
-                self.device_uid(m)
-                out[m] = True
-            except MotorTimeout:
-                out[m] = False
+            out[m] = False
+            for _ in range(max(attempts, 1)):
+                try:
+                    self.device_uid(m)
+                    out[m] = True
+                    break
+                except MotorTimeout:
+                    continue
         return out
 
     # ----- one control round on the whole bus -------------------------------------------------

@@ -85,10 +85,16 @@ def check(
     with refusals():
         b = _load(bundle)
         cfg = b.config
-        console.print(f"[green]ok[/] {len(b.manifest['files'])} files match manifest.json")
+        m = b.manifest
+        console.print(f"[green]ok[/] {len(m['files'])} files match manifest.json (its own digest too)")
         design = list(cfg.design.vector)
-        console.print(f"[green]ok[/] deploy.toml: design {design}, {cfg.control.rate_hz:g} Hz")
-        console.print(f"[green]ok[/] policy.onnx: obs [N, {cfg.observation.size}] -> action [N, 12]")
+        console.print(f"[green]ok[/] design {design} inside the design space, the same in manifest.json and "
+                      f"deploy.toml; {cfg.control.rate_hz:g} Hz, torque limit {cfg.control.torque_limit:g} N·m")
+        versions = ", ".join(f"{k} {v}" for k, v in m["versions"].items())
+        console.print(f"[green]ok[/] observation {cfg.observation.version} ({cfg.observation.history} steps); "
+                      f"bundled with {versions}")
+        console.print(f"[green]ok[/] policy.onnx: contract dogger-policy-1, float32 obs [N, {cfg.observation.size}] "
+                      f"(history newest first) -> action [N, 12] in [-1, 1]")
         if can_channels is None and not emulate:
             console.print("motors not checked (give --can CHANNELS or --emulate)")
             return

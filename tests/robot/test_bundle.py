@@ -15,9 +15,12 @@ from robot.errors import BundleError
 
 def remanifest(root: Path) -> None:
     """Recompute the manifest checksums, so a test isolates the fault it plants."""
+    from robot.bundle import MANIFEST_DIGEST_KEY, manifest_digest, manifest_text
+
     m = json.loads((root / "manifest.json").read_text())
     m["files"] = checksums(root)
-    (root / "manifest.json").write_text(json.dumps(m))
+    m[MANIFEST_DIGEST_KEY] = manifest_digest(m)
+    (root / "manifest.json").write_text(manifest_text(m))
 
 
 def test_onnx_matches_numpy_on_1000_random_observations(tmp_path, kit):

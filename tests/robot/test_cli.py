@@ -23,7 +23,7 @@ def test_check_emulated_motors_answer(make_bundle):
     result = runner.invoke(app, ["robot", "check", str(make_bundle()), "--emulate"])
     assert result.exit_code == 0, result.output
     assert has(result.output, "3 files match manifest.json")
-    assert has(result.output, "obs [N, 540] -> action [N, 12]")
+    assert has(result.output, "obs [N, 540] (history newest first) -> action [N, 12]")
     assert has(result.output, "every motor answers") and has(result.output, "mechPos")
 
 
