@@ -175,6 +175,11 @@ def _schedule_source(schedule: str, cfg, seed: int):
     from robot.commands import ScheduleSource
 
     if not _is_task(schedule):
+        if not Path(schedule).exists():
+            from codesign.task import BUILTIN_TASKS
+
+            fail(f"--schedule {schedule}: no such file and not a built-in task; built-in tasks: "
+                 f"{', '.join(BUILTIN_TASKS)}; or give a [[schedule]] TOML file or a task file")
         return ScheduleSource.from_file(schedule, cfg.command_bounds), None
     from codesign.task import load_task
 
