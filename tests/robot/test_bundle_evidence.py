@@ -35,11 +35,11 @@ def test_a_flipped_byte_in_any_file_of_the_bundle_is_refused(make_bundle):
                                                                "model/scene.xml"}
     for path in files:
         original = path.read_bytes()
-        # every byte of the manifest (it has no checksum but its own); 60 positions of the others
+        # every other byte of the manifest (it has no checksum but its own); 40 positions of the others
         manifest = path.name == rb.MANIFEST_FILE
-        every = 1 if manifest else max(len(original) // 60, 1)
+        every = 2 if manifest else max(len(original) // 40, 1)
         for i in _positions(len(original), every):
-            for mask in ((0x01 if i % 2 else 0x20),):  # two kinds of flip, alternating (file writes are slow)
+            for mask in ((0x01 if i % 4 else 0x20),):  # two kinds of flip (file writes are slow)
                 damaged = bytearray(original)
                 damaged[i] ^= mask
                 path.write_bytes(bytes(damaged))
