@@ -320,6 +320,23 @@ def _sim_model(b, model: Optional[str], task) -> Path:
     return b.model_path
 
 
+def _other_plant(text: str, cfg, task, stack: contextlib.ExitStack) -> Path:
+    """The MJCF of another design, built in a temporary folder (removed after the run)."""
+    import tempfile
+
+    from geometry.design import Design
+    from mjcf_builder.writer import write_model_dir
+
+    vector = _design_vector(text)
+    folder = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="dogger-plant-"))) / "model"
+    write_model_dir(Design.from_vector(vector), folder, meshes=False)
+    payload = task is not None and task.payload_kg > 0
+    path = folder / ("scene_payload.xml" if payload else "scene.xml")
+    err_console.print(f"warning: --plant-design: the bundle's policy (design {list(cfg.design.vector)}) runs "
+                      f"on the legs of design {vector} ({path.name}), on purpose")
+    return path
+
+
 def _print_run(report) -> None:
     console.print(f"ticks {report.ticks}, {report.duration_s:.2f} s, loop p50 {report.loop_ms_p50:.2f} ms, "
                   f"p99 {report.loop_ms_p99:.2f} ms, overruns {report.overruns}, "
@@ -343,16 +360,22 @@ def sim(
                                         "model.file; model/scene_payload.xml for a payload task)"),
     as_json: bool = typer.Option(False, "--json", help="print the report as JSON"),
     telemetry_file: Optional[Path] = typer.Option(None, help="write telemetry (JSON lines) to this file"),
+    plant_design: Optional[str] = typer.Option(None, "--plant-design",
+                                               help="simulate the bundle on the legs of another design, on "
+                                               "purpose (a name or λ1,λ2,λ3,ø,o; its MJCF is built)"),
 ) -> None:
     """Run the real runtime against emulated motors on the bundle's MuJoCo model; report CoT."""
     from robot.sim import simulate
     from robot.telemetry import FileSink, Telemetry
 
-    with refusals():
+    with contextlib.ExitStack() as stack, refusals():
         b = _load(bundle)
         cfg = b.config
         commands, task = _schedule_source(schedule, cfg, seed)
-        model_path = _sim_model(b, model, task)
+        if plant_design is not None and model is not None:
+            fail("give either --model or --plant-design, not both")
+        model_path = (_sim_model(b, model, task) if plant_design is None
+                      else _other_plant(plant_design, cfg, task, stack))
         telemetry = None
         if telemetry_file is not None:
             telemetry = Telemetry([FileSink(telemetry_file)], cfg.telemetry.rate_hz, cfg.telemetry.batch_s)

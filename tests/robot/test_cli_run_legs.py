@@ -116,3 +116,23 @@ def test_check_emulate_shows_the_motors_torque_limit_and_real_joint_angles(make_
     joints = [float(r.split("│")[6]) for r in rows]  # the test model starts at its standing pose
     assert joints == pytest.approx(kit.standing[:3], abs=2e-3)
     assert all(r.split("│")[7].strip() == "12" for r in rows)  # firmware default until run writes 9
+
+
+def test_sim_runs_a_bundle_on_another_designs_plant_on_purpose(make_bundle, sched):
+    import json
+
+    bundle = make_bundle()
+    mine = runner.invoke(app, ["robot", "sim", str(bundle), "--schedule", str(sched), "--seconds", "0.3", "--json"])
+    result = runner.invoke(app, ["robot", "sim", str(bundle), "--schedule", str(sched), "--seconds", "0.3",
+                                 "--plant-design", "d2n", "--json"])
+    assert mine.exit_code == 0 and result.exit_code == 0, result.output
+    assert has(result.output, "--plant-design: the bundle's policy (design [1.0, 1.0, 1.0, 0.0, 0.0]) runs on "
+                              "the legs of design [1.0, 1.0, 1.0, 25.0, 5.0]")
+    other = json.loads(result.stdout[result.stdout.index("{"):])
+    assert other["run"]["ticks"] == 15
+    assert other["base_height_m"] != pytest.approx(json.loads(mine.stdout)["base_height_m"], abs=1e-3)
+    bad = runner.invoke(app, ["robot", "sim", str(bundle), "--schedule", str(sched), "--plant-design", "d9"])
+    assert bad.exit_code == 2 and "unknown design" in bad.output and "Traceback" not in bad.output
+    both = runner.invoke(app, ["robot", "sim", str(bundle), "--schedule", str(sched), "--plant-design", "d2n",
+                               "--model", "model/scene.xml"])
+    assert both.exit_code == 2 and has(both.output, "either --model or --plant-design")
