@@ -102,25 +102,19 @@ def test_a_bad_policy_output_damps_in_the_same_period_with_one_line(rig, caplog,
 def test_an_intermittent_motor_is_counted_reported_and_trips_past_the_rate(rig):
     sink = MemorySink()
     runtime, setup = rig(telemetry=Telemetry([sink], 25.0, 0.2))
-    setup.clock.at(0.2, lambda: setup.emulator.set_intermittent(7, 8))  # RL hip_abduction: 12.5 % lost
+    setup.clock.at(0.2, lambda: setup.emulator.set_intermittent(2, 20))  # FL hip_pitch: 5 %, under the rate
+    setup.clock.at(0.6, lambda: setup.emulator.set_intermittent(7, 8))  # RL hip_abduction: 12.5 %
     report = runtime.run(3.0, shutdown=False)
     assert [t.kind for t in report.trips][:1] == [sf.MISSING_FEEDBACK]
     assert "motor 7" in report.trips[0].detail and "intermittently" in report.trips[0].detail
+    assert report.trips[0].time > 0.6 + 0.4  # only after more than 5 of its last 50 were missed
     missed = report.missed_replies
-    assert list(missed) == ["RL (RL:can2) motor 7"] and missed["RL (RL:can2) motor 7"] > 5
+    assert set(missed) == {"FL (FL:can0) motor 2", "RL (RL:can2) motor 7"} and missed["RL (RL:can2) motor 7"] > 5
+    assert missed["FL (FL:can0) motor 2"] >= 2  # counted, never tripped on
+    assert all("motor 2" not in t.detail for t in report.trips)
     last = sink.samples[-1]["missed"]
-    assert last[6] > 0 and sum(last) == last[6]
+    assert last[1] > 0 and last[6] > 0 and sum(last) == last[1] + last[6]
     assert all(m.damped_since is not None for m in setup.emulator.all_motors())
-
-
-def test_a_motor_below_the_missed_rate_runs_on_and_is_counted(rig):
-    sink = MemorySink()
-    runtime, setup = rig(telemetry=Telemetry([sink], 25.0, 0.2))
-    setup.clock.at(0.2, lambda: setup.emulator.set_intermittent(2, 20))  # 5 %
-    report = runtime.run(2.0, shutdown=False)
-    assert report.trips == []
-    assert report.missed_replies["FL (FL:can0) motor 2"] >= 5
-    assert 0 < sink.samples[-1]["missed"][1] <= report.missed_replies["FL (FL:can0) motor 2"]
 
 
 def test_energy_counter_small_decrease_is_no_restart_and_never_counted_twice():
