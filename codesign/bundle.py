@@ -15,7 +15,6 @@ failure leaves nothing behind.
 from __future__ import annotations
 
 import datetime as _dt
-import json
 import logging
 import platform
 import shutil

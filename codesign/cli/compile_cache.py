@@ -17,7 +17,11 @@ program is machine code for the features of the CPU that compiled it. A cache fo
 another CPU (a home folder shared between hosts, a cache restored on another CI runner, a VM moved to
 other hardware) made XLA reject every entry with a screenful of "Loading XLA:CPU AOT result. Target
 machine feature +avx512f is not supported on the host machine ... could lead to SIGILL" lines and
-compile again; keyed by the CPU, such a process compiles into its own subfolder instead.
+compile again; keyed by the CPU, such a process compiles into its own subfolder instead. (One case
+keying cannot cure: on some Intel CPUs XLA records the LLVM tuning flags +prefer-no-gather and
++prefer-no-scatter as compile features and then finds them missing from the host's list, so it
+rejects its own entries on the same machine, jax-ml/jax#38445. There DOGGER_JAX_CACHE=off stops
+the lines; the programs are compiled either way.)
 
 A folder that cannot be made means no cache, never a failed command.
 """
