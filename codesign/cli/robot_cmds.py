@@ -78,6 +78,7 @@ def check(
     can_channels: Optional[str] = typer.Option(None, "--can", help=_CAN_HELP),
     interface: str = typer.Option("socketcan", help="python-can interface of --can"),
     emulate: bool = typer.Option(False, "--emulate", help="probe emulated motors (virtual CAN) instead"),
+    legs_file: Optional[Path] = typer.Option(None, "--legs-file", help=_LEGS_FILE_HELP),
 ) -> None:
     """Verify a bundle (checksums, deploy.toml, ONNX vs layout) and that its motor ids answer."""
     from robot.hardware import open_legs, parse_channels
@@ -95,6 +96,7 @@ def check(
                       f"bundled with {versions}")
         console.print(f"[green]ok[/] policy.onnx: contract dogger-policy-1, float32 obs [N, {cfg.observation.size}] "
                       f"(history newest first) -> action [N, 12] in [-1, 1]")
+        _legs_line(legs_file, design)
         if can_channels is None and not emulate:
             console.print("motors not checked (give --can CHANNELS or --emulate)")
             return
@@ -119,6 +121,26 @@ def check(
         fail(f"{missing} motor(s) of the bundle do not answer; "
              "check ids, wiring and deploy.toml can.motor_ids", 1)
     console.print("[green]ok[/] every motor answers")
+
+
+def _legs_line(legs_file: Optional[Path], design: list[float]) -> None:
+    """What `robot run` will say about the legs record (a check never fails on it)."""
+    from robot.legs import default_path, read_legs, same_design
+
+    path = legs_file or default_path()
+    try:
+        fitted = read_legs(path)
+    except ValueError as exc:
+        err_console.print(f"[yellow]warning:[/] {_h(str(exc))}; `robot run` will refuse it")
+        return
+    if fitted is None:
+        console.print(f"[yellow]no legs record[/] at {path}: `robot run` refuses until "
+                      "`dogger robot legs --design D` (or --other-legs)")
+    elif same_design(fitted, design):
+        console.print(f"[green]ok[/] legs record {path}: the bundle's design is fitted")
+    else:
+        console.print(f"[yellow]legs record {path}: {fitted} fitted[/], the bundle is for other legs; "
+                      "`robot run` refuses it without --other-legs")
 
 
 def _emulated_plant(b):

@@ -136,3 +136,17 @@ def test_sim_runs_a_bundle_on_another_designs_plant_on_purpose(make_bundle, sche
     both = runner.invoke(app, ["robot", "sim", str(bundle), "--schedule", str(sched), "--plant-design", "d2n",
                                "--model", "model/scene.xml"])
     assert both.exit_code == 2 and has(both.output, "either --model or --plant-design")
+
+
+def test_check_tells_what_run_will_say_about_the_legs_and_a_damaged_record_is_refused(make_bundle, tmp_path, sched,
+                                                                                      opened):
+    bundle, legs_file = make_bundle(), tmp_path / "legs.toml"
+    result = runner.invoke(app, ["robot", "check", str(bundle), "--legs-file", str(legs_file)])
+    assert result.exit_code == 0 and has(result.output, "no legs record")
+    runner.invoke(app, ["robot", "legs", "--design", "d2n", "--legs-file", str(legs_file)])
+    result = runner.invoke(app, ["robot", "check", str(bundle), "--legs-file", str(legs_file)])
+    assert result.exit_code == 0 and has(result.output, "the bundle is for other legs")
+    legs_file.write_text('format = "dogger-legs-1"\ndesign = [1, 1]\n')
+    result = _run(bundle, sched, legs_file)
+    assert result.exit_code == 2 and has(result.output, "design must be 5 numbers") and opened == []
+    assert "Traceback" not in result.output
