@@ -157,9 +157,9 @@ def _print_entry(pp: PrintedPart, plates: list[dict]) -> dict:
     pose = pp.pose
     return {
         "orientation": pose.describe(),
-        "bed_face_normal_joint_frame": pose.bed_face_normal.round(9).tolist(),
+        "bed_face_normal_joint_frame": (pose.bed_face_normal.round(9) + 0.0).tolist(),
         "bed_face_area_mm2": pose.bed_face_area_mm2,
-        "print_to_joint_frame_mm": pose.part_from_print.round(9).tolist(),
+        "print_to_joint_frame_mm": (pose.part_from_print.round(9) + 0.0).tolist(),
         "bbox_mm": pose.extents_mm.tolist(),
         "needs_support": pose.needs_support, "support": pose.support_reason(),
         "settings": pp.settings.as_dict(),

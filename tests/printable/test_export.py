@@ -1,5 +1,7 @@
 import dataclasses
 import json
+import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -103,3 +105,169 @@ def test_kinematic_checks_at_the_box_corners():
     with pytest.raises(PrintabilityError, match="thigh: linkage clear of the motor axis"):
         design_checks(Design(0.7, 1.0, 1.0, 0, 0), long_bar)
     assert np.isfinite(results["transmission angle"].value)
+
+
+# ----- print-ready output (issue 19) ---------------------------------------------------------------
+
+def _bed():
+    return np.asarray(default_spec().printer_bed_mm)
+
+
+def test_parts_lie_on_their_largest_face_centred_on_the_bed(exported):
+    out, manifest, _ = exported
+    bed = _bed()
+    thickness = {"thigh": 10.0, "shank": 10.0, "foot": 8.0, "parallel_bar": 5.0, "knee_rod": 5.0,
+                 "knee_crank": 6.0, "spring_wheel": 6.0, "wire_clamp": 6.0, "foot_pad": 14.0}
+    for p in manifest["parts"]:
+        mesh = trimesh.load(out / p["files"]["stl"]["path"])
+        lo, hi = mesh.bounds
+        assert lo[2] == pytest.approx(0.0, abs=1e-6) and hi[2] == pytest.approx(thickness[p["name"]], abs=1e-3)
+        assert (lo[:2] + hi[:2]) / 2 == pytest.approx(bed[:2] / 2, abs=1e-4)  # centred (STL is float32)
+        on_bed = (np.abs(mesh.triangles_center[:, 2]) < 1e-5) & (mesh.face_normals[:, 2] < -0.999)
+        assert mesh.area_faces[on_bed].sum() == pytest.approx(p["print"]["bed_face_area_mm2"], rel=1e-5)
+        # The face on the bed is the largest flat face: the profile (or the ring of the pad/wheel).
+        assert mesh.area_faces[on_bed].sum() > 0.4 * mesh.area / 2 - 1e-9 or p["name"] == "foot_pad"
+        assert p["print"]["needs_support"] is False
+        assert p["files"]["stl"]["frame"] == "print" and p["files"]["step"]["frame"] == "joint"
+    thigh = next(p for p in manifest["parts"] if p["name"] == "thigh")
+    assert thigh["print"]["bed_face_area_mm2"] > 2000  # the issue's thigh stood on 12–30 mm²
+
+
+def test_print_to_joint_transform_puts_the_holes_on_the_joint_frames(exported):
+    out, manifest, _ = exported
+    for p in manifest["parts"]:
+        if p["name"] not in ("thigh", "shank", "parallel_bar"):
+            continue
+        mesh = trimesh.load(out / p["files"]["3mf"]["path"], force="mesh")
+        to_joint = np.asarray(p["print"]["print_to_joint_frame_mm"])
+        v = trimesh.transform_points(mesh.vertices, to_joint)
+        assert v.max(0) - v.min(0) == pytest.approx(p["bbox_joint_frame_mm"], abs=1e-6)
+        frame = {"thigh": "knee", "shank": "ankle", "parallel_bar": "heel_pivot"}[p["name"]]
+        centre = np.asarray(p["joint_frames_mm"][frame])
+        r = np.hypot(v[:, 0] - centre[0], v[:, 2] - centre[2])
+        assert np.sum(np.abs(r - 5.0) < 1e-3) >= 16  # the 10 mm bearing seat rings the joint frame
+
+
+def test_plates_hold_the_whole_robot_with_per_object_settings(exported):
+    from printable.threemf import read_object_settings
+
+    out, manifest, _ = exported
+    bed = _bed()
+    counts = {p["name"]: p["count"] for p in manifest["parts"]}
+    material = {p["name"]: p["material"] for p in manifest["parts"]}
+    on_plates = {}
+    for plate in manifest["plates"]:
+        path = out / plate["file"]
+        settings = read_object_settings(path)
+        scene = trimesh.load(path)
+        boxes = []
+        for o in plate["objects"]:
+            assert material[o["part"]] == plate["material"]
+            on_plates[o["part"]] = on_plates.get(o["part"], 0) + 1
+            assert o["name"] == f"{o['part']}_{o['leg']}"
+            s = settings[o["name"]]
+            want = "100%" if o["part"] in ("spring_wheel", "wire_clamp") else "30%"
+            assert s["fill_density"] == want and s["perimeters"] == "3" and s["top_solid_layers"] == "4"
+            if o["part"] == "foot_pad":
+                assert float(s["perimeter_speed"]) <= 25  # TPU's own settings
+            geom = scene.geometry[o["name"]]
+            node = next(n for n in scene.graph.nodes_geometry if scene.graph[n][1] == o["name"])
+            box = trimesh.transform_points(geom.vertices, scene.graph[node][0])
+            lo, hi = box.min(0), box.max(0)
+            assert np.all(lo[:2] >= -1e-6) and np.all(hi[:2] <= bed[:2] + 1e-6) and lo[2] == pytest.approx(0, abs=1e-6)
+            for other in boxes:
+                assert not (np.all(lo[:2] < other[1][:2]) and np.all(other[0][:2] < hi[:2])), o["name"]
+            boxes.append((lo, hi))
+    assert on_plates == counts
+    listed = {p["name"]: len(p["print"]["plates"]) for p in manifest["parts"]}
+    assert listed == counts
+    clamp = next(p for p in manifest["parts"] if p["name"] == "wire_clamp")
+    assert clamp["print"]["settings"] | {"density_g_cm3": 1.24} == {
+        "material": "PLA", "density_g_cm3": 1.24, "solid": True, "layer_height_mm": 0.2, "line_width_mm": 0.45,
+        "perimeters": 3, "top_bottom_layers": 4, "infill": 1.0}
+
+
+BAD_SETTINGS = [
+    ("print = 5\n", "key print must be a table [print]"),
+    ("print = []\n", "key print must be a table [print]"),
+    ("[[print]]\ninfill = 0.3\n", "got an array of tables [[print]]"),
+    ('print = "fast"\n', "key print must be a table [print]"),
+    ("[print]\nperimeters = 3.0\n", "print.perimeters = 3.0 must be an integer from 1 to 10"),
+    ("[print]\ninfill = true\n", "print.infill = True must be a number from 0 to 1"),
+    (b"[print]\ninfill = 0.3 # \xff\n", "not UTF-8 text (byte 0xff at offset 23)"),
+]
+
+
+@pytest.mark.parametrize("text, message", BAD_SETTINGS)
+def test_print_settings_refusals_name_file_key_and_type(tmp_path, text, message):
+    f = tmp_path / "p.toml"
+    f.write_bytes(text if isinstance(text, bytes) else text.encode())
+    out = tmp_path / "out"
+    r = runner.invoke(app, ["export", "--design", "d1n", "--out", str(out), "--print-settings", str(f)])
+    said = " ".join(r.output.split())
+    assert r.exit_code == 2 and message in said and str(f) in said, said
+    assert "Traceback" not in r.output and not out.exists()
+
+
+def test_settings_the_geometry_cannot_realise_name_part_and_setting(tmp_path):
+    f = tmp_path / "p.toml"
+    f.write_text("[print]\nperimeters = 10\nline_width = 0.9\n")
+    out = tmp_path / "out"
+    r = runner.invoke(app, ["export", "--design", "d1n", "--out", str(out), "--print-settings", str(f)])
+    said = " ".join(r.output.split())
+    assert r.exit_code == 2 and "thigh: print settings perimeters = 10 of line_width = 0.9 mm" in said
+    assert "TopoDS" not in said and not out.exists()
+
+
+def test_output_folders_existing_ones_are_written_into_read_only_ones_refused(tmp_path, monkeypatch):
+    from printable.staging import check_output_dir, staged_dir
+
+    here = tmp_path / "mnt"
+    here.mkdir()
+    inode = here.stat().st_ino
+    monkeypatch.chdir(here)
+    check_output_dir(Path("."), force=False)
+    with staged_dir(Path(".")) as tmp:
+        (tmp / "a.txt").write_text("new")
+    assert here.stat().st_ino == inode and sorted(p.name for p in here.iterdir()) == ["a.txt"]
+    with pytest.raises(RuntimeError):  # a failure leaves the folder as it was
+        with staged_dir(here) as tmp:
+            (tmp / "b.txt").write_text("half")
+            raise RuntimeError("boom")
+    assert sorted(p.name for p in here.iterdir()) == ["a.txt"]
+    with staged_dir(here) as tmp:  # --force: replaced, same folder
+        (tmp / "c.txt").write_text("c")
+    assert here.stat().st_ino == inode and sorted(p.name for p in here.iterdir()) == ["c.txt"]
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o555)
+    try:
+        r = runner.invoke(app, ["export", "--design", "d1n", "--out", str(locked)])
+        assert r.exit_code == 2 and "read-only" in " ".join(r.output.split())
+        assert locked.exists() and locked.stat().st_mode & 0o777 == 0o555 and list(locked.iterdir()) == []
+    finally:
+        locked.chmod(0o755)
+
+
+def test_export_help_shows_the_print_table():
+    r = runner.invoke(app, ["export", "--help"], env={"COLUMNS": "200"})
+    assert "[print]" in r.output
+
+
+SLICER = shutil.which("prusa-slicer")
+
+
+@pytest.mark.skipif(SLICER is None, reason="prusa-slicer is not installed (.ci/run installs it from Debian)")
+def test_masses_match_prusaslicer_for_a_named_and_a_random_design(exported, tmp_path):
+    """Every part as exported (print pose, per-object settings, the export's config), sliced: the
+    filament estimate is within 3 % of the manifest's printed mass."""
+    from printable.slicer_check import compare
+
+    rng = np.random.default_rng(19)
+    random = Design(*(float(x) for x in rng.uniform(0.7, 1.3, 3).round(3)), round(float(rng.uniform(5, 50)), 1),
+                    round(float(rng.uniform(0, 10)), 1))
+    export_design(random, tmp_path / "random", formats=("3mf",))
+    rows = compare(exported[0], SLICER) + compare(tmp_path / "random", SLICER)
+    assert len(rows) == 18
+    worst = max(rows, key=lambda r: abs(r["ratio"] - 1))
+    assert abs(worst["ratio"] - 1) < 0.03, worst
