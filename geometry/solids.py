@@ -2,8 +2,10 @@
 
 Why cadquery: the user needs STEP files (B-rep, exact arcs) besides STL/3MF, and OCC gives exact
 volume and inertia integrals. Every part is a 2D profile in its part's (x, z) plane, extruded along
-the hinge axis y (or revolved about it), so its print-aware core (the infill region inside the
-perimeters and top/bottom layers) is the same profile offset inward: that is how a slicer fills it.
+the hinge axis y (or revolved about it), and prints lying on a side face (hinge axis vertical). Its
+print-aware core (the infill region inside the perimeters and top/bottom layers) is the profile inset
+by the walls over the thickness less the skins; for a solid of revolution, its (radius, y) section
+less the walls along the radius and the skins along y. That is how a slicer fills it.
 
 Units: millimetres (CAD convention). The conversion to SI happens in `geometry.parts`.
 Every builder is a pure function of a length (or diameter) and the spec's dimensions: no globals.

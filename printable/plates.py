@@ -50,12 +50,12 @@ class Plate:
         return f"plates/{self.material}_{self.index}.3mf"
 
 
-def _copies(part: str, count: int) -> list[str]:
-    per_leg = count // len(LEGS)
-    if per_leg * len(LEGS) == count and per_leg == 1:
-        return list(LEGS)
-    return [f"{leg}{i + 1}" for leg in LEGS for i in range(per_leg)] if per_leg * len(LEGS) == count \
-        else [str(i + 1) for i in range(count)]
+def _copies(count: int) -> list[str]:
+    """The leg label of each copy: FL, FR, RL, RR (FL1, FL2, ... for parts with several per leg)."""
+    per_leg = max(count // len(LEGS), 1)
+    if per_leg == 1:
+        return list(LEGS)[:count]
+    return [f"{leg}{i + 1}" for leg in LEGS for i in range(per_leg)]
 
 
 def arrange(footprints: dict[str, tuple[str, int, tuple[float, float]]], bed_mm: tuple[float, float, float],
@@ -68,10 +68,10 @@ def arrange(footprints: dict[str, tuple[str, int, tuple[float, float]]], bed_mm:
     for material in sorted({m for m, _, _ in footprints.values()}):
         todo = [(part, leg, np.asarray(ext, dtype=np.float64))
                 for part, (m, count, ext) in footprints.items() if m == material
-                for leg in _copies(part, count)]
+                for leg in _copies(count)]
         todo.sort(key=lambda t: (-float(np.prod(t[2])), t[0], t[1]))
         for part, _, ext in todo:
-            if not (np.all(ext + GAP_MM <= usable + GAP_MM) or np.all(ext[::-1] + GAP_MM <= usable + GAP_MM)):
+            if not (np.all(ext <= usable) or np.all(ext[::-1] <= usable)):
                 raise PrintabilityError(part, "printer bed",
                                         f"{ext[0]:.1f} × {ext[1]:.1f} mm footprint with a {GAP_MM:g} mm margin "
                                         f"does not fit {printer} {bed_mm[0]:g} × {bed_mm[1]:g} mm")

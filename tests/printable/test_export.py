@@ -88,7 +88,8 @@ def test_malformed_toml_unwritable_and_non_empty_outputs(tmp_path):
 
 def test_failed_check_leaves_no_directory(tmp_path):
     small_bed = dataclasses.replace(default_spec(), printer_bed_mm=(100.0, 100.0, 100.0))
-    with pytest.raises(PrintabilityError, match="thigh: printer bed failed"):
+    with pytest.raises(PrintabilityError, match=r"thigh: printer bed failed: 159\.6 × 40\.0 × 10\.0 mm lying on its "
+                                                r"largest face does not fit .* 100 × 100 × 100 mm"):
         export_design(Design.named("d2star"), tmp_path / "out", spec=small_bed)
     assert list(tmp_path.iterdir()) == []
 
