@@ -45,8 +45,8 @@ def slice_grams(slicer: str, model: Path, config: Path, work: Path, density_g_cm
     return float(found[0]) * math.pi * diameter_mm**2 / 4 * density_g_cm3 / 1000.0
 
 
-def compare(export_dir: Path, slicer: str, jobs: int = 2) -> list[dict]:
-    """One row per part: manifest grams, slicer grams, ratio."""
+def compare(export_dir: Path, slicer: str, jobs: int = 2, skip: tuple[str, ...] = ()) -> list[dict]:
+    """One row per part (but those in `skip`): manifest grams, slicer grams, ratio."""
     export_dir = Path(export_dir)
     m = json.loads((export_dir / "manifest.json").read_text())
     with tempfile.TemporaryDirectory(prefix="dogger-slice-") as tmp:
@@ -59,7 +59,7 @@ def compare(export_dir: Path, slicer: str, jobs: int = 2) -> list[dict]:
                     "ratio": grams / part["printed_mass_g"]}
 
         with ThreadPoolExecutor(max_workers=jobs) as pool:
-            return list(pool.map(one, m["parts"]))
+            return list(pool.map(one, [p for p in m["parts"] if p["name"] not in skip]))
 
 
 def table(rows: list[dict]) -> str:

@@ -261,14 +261,15 @@ SLICER = shutil.which("prusa-slicer")
 @pytest.mark.skipif(SLICER is None, reason="prusa-slicer is not installed (.ci/run installs it from Debian)")
 def test_masses_match_prusaslicer_for_a_named_and_a_random_design(exported, tmp_path):
     """Every part as exported (print pose, per-object settings, the export's config), sliced: the
-    filament estimate is within 3 % of the manifest's printed mass."""
+    filament estimate is within 3 % of the manifest's printed mass. (~65 s of CPU: ~35 s on 2 cores.)"""
     from printable.slicer_check import compare
 
     rng = np.random.default_rng(19)
     random = Design(*(float(x) for x in rng.uniform(0.7, 1.3, 3).round(3)), round(float(rng.uniform(5, 50)), 1),
                     round(float(rng.uniform(0, 10)), 1))
     export_design(random, tmp_path / "random", formats=("3mf",))
-    rows = compare(exported[0], SLICER) + compare(tmp_path / "random", SLICER)
-    assert len(rows) == 18
+    same = ("foot_pad", "knee_crank")  # the same part in every design: sliced once
+    rows = compare(exported[0], SLICER) + compare(tmp_path / "random", SLICER, skip=same)
+    assert len(rows) == 16 and {r["part"] for r in rows[9:]} == {r["part"] for r in rows[:9]} - set(same)
     worst = max(rows, key=lambda r: abs(r["ratio"] - 1))
     assert abs(worst["ratio"] - 1) < 0.03, worst
