@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import tomllib
 from pathlib import Path
 from typing import Iterable
@@ -35,6 +36,10 @@ SYMBOLS: dict[str, str] = {
 SCALE_RANGE = (0.70, 1.30)
 WHEEL_RANGE_MM = (5.0, 50.0)  # or exactly 0: no spring fitted
 OFFSET_RANGE_MM = (0.0, 10.0)
+# A number in design text: plain ASCII decimal, optional sign and exponent ("0.75", "-1", "5e0"); nan
+# and inf pass on to the range check, which names them. Not float()'s "0.7_5" or non-ASCII digits.
+_DECIMAL = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?|[+-]?(?i:nan|inf|infinity)",
+                      re.ASCII)
 
 # The box the optimiser and the trainer draw from. ø is drawn from [0, 50] and snapped (see
 # `Design.from_box`), because the physical part does not exist between 0 and 5 mm.
@@ -174,6 +179,8 @@ class Design:
         values: list[object] = []
         for field, part in zip(FIELDS, parts):
             try:
+                if not _DECIMAL.fullmatch(part):  # float() also reads '0.7_5', 'inf', non-ASCII digits
+                    raise ValueError(part)
                 values.append(float(part))
             except ValueError:
                 raise DesignError(

@@ -17,10 +17,16 @@ pose), inertia about the CoM in body axes:
 CAD and mesh parts go through `mjcf_builder.params.body_moments`, the composition the model builder
 uses (bought items, placements on the body, mirrored right legs), so only the part moments differ.
 
-Tolerances (each source against the CAD reference): mass 1 % relative; inertia 2 % as the relative
-Frobenius norm ‖I − I_CAD‖_F / ‖I_CAD‖_F of the 3×3 tensor (it sees the off-diagonal terms and the
-axes, which principal moments alone would not); CoM 2 mm, because an inertia about the CoM says
-nothing about where the CoM is. The robot's total mass is checked at 1 % too.
+Tolerances (each source against the CAD reference): mass 1 % relative; inertia 2 % in its worst
+direction: the largest |μ − 1| over the eigenvalues μ of I_CAD^(-1/2) · I · I_CAD^(-1/2), i.e. the largest
+relative error of ωᵀIω over all rotation axes ω. It compares the principal moments (a 10 % error in the
+smallest moment reads 10 %, where the Frobenius norm of the tensor, dominated by the largest moments,
+read ~1 %) and the principal axes (a turn of the axes between two moments a ≠ b reads about
+|a − b|/√(ab) times the angle), and ignores a turn between equal moments, which changes nothing. The
+principal moments, the angle of the principal axes and the Frobenius norm are reported beside it.
+CoM 2 mm, because an inertia about the CoM says nothing about where the CoM is. The robot's total mass
+is checked at 1 % too. A CAD URDF whose mass or inertia is not physical (NaN, not positive, or
+principal moments that break the triangle inequality) is refused as bad input.
 """
 
 from __future__ import annotations
@@ -53,7 +59,7 @@ class InputError(ValueError):
 @dataclasses.dataclass(frozen=True)
 class Tolerances:
     mass: float = 0.01  # relative
-    inertia: float = 0.02  # relative Frobenius norm
+    inertia: float = 0.02  # relative, worst direction (see the module docstring)
     com_m: float = 0.002  # distance between CoMs
 
     def __post_init__(self) -> None:
@@ -227,10 +233,59 @@ def read_urdf_bodies(path: Path, bodies: list[str],
             raise InputError(f"--cad-urdf {path.name}: link {theirs!r} (our {body}) has no <inertial>")
         origin = np.eye(4) if inertial.origin is None else np.asarray(inertial.origin, dtype=np.float64)
         r = origin[:3, :3]
-        inertia = r @ np.asarray(inertial.inertia, dtype=np.float64) @ r.T
+        inertia = np.asarray(inertial.inertia, dtype=np.float64)
+        check_physical(float(inertial.mass), inertia, origin, f"--cad-urdf {path.name}: link {theirs!r} (our {body})")
+        inertia = r @ inertia @ r.T
         out[body] = MassProps(float(inertial.mass), origin[:3, 3].copy(), 0.5 * (inertia + inertia.T))
     total = sum(float(l.inertial.mass) for l in links.values() if l.inertial is not None and l.inertial.mass)
     return out, total
+
+
+def check_physical(mass: float, inertia: np.ndarray, origin: np.ndarray, where: str) -> None:
+    """Refuse a mass and inertia no rigid body can have: NaN/inf, mass ≤ 0, a tensor that is not
+    symmetric positive definite, or principal moments that break the triangle inequality."""
+    if not (np.isfinite(mass) and np.all(np.isfinite(inertia)) and np.all(np.isfinite(origin))):
+        raise InputError(f"{where}: <inertial> has a value that is not a finite number")
+    if not mass > 0:
+        raise InputError(f"{where}: mass {mass!r} kg must be positive")
+    if not np.allclose(inertia, inertia.T, rtol=0, atol=1e-12 * max(np.abs(inertia).max(), 1e-30)):
+        raise InputError(f"{where}: the inertia tensor is not symmetric")
+    moments = np.linalg.eigvalsh(0.5 * (inertia + inertia.T))
+    if not moments[0] > 0:
+        raise InputError(f"{where}: the inertia tensor is not positive definite "
+                         f"(principal moments {', '.join(f'{v:.4g}' for v in moments)} kg·m²)")
+    a, b, c = moments  # ascending: only c ≤ a + b can fail
+    if c > (a + b) * (1 + 1e-9):
+        raise InputError(f"{where}: principal moments {a:.4g}, {b:.4g}, {c:.4g} kg·m² break the triangle "
+                         f"inequality ({c:.4g} > {a:.4g} + {b:.4g}): no rigid body has them")
+
+
+def principal(inertia: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Principal moments (ascending) and axes (columns) of a symmetric tensor."""
+    return np.linalg.eigh(0.5 * (inertia + inertia.T))
+
+
+def inertia_errors(inertia: np.ndarray, ref: np.ndarray) -> dict:
+    """How `inertia` differs from `ref` (both about the CoM, same axes).
+
+    worst: max |μ − 1| over the eigenvalues μ of ref^(-1/2) · inertia · ref^(-1/2) (the pass/fail
+    figure); principal: relative error of each principal moment, ascending; axes_deg: the largest
+    angle between corresponding principal axes, over the axes whose moment is distinct from the
+    others by more than 1 % (None when none is: the axes are not defined); frobenius: ‖ΔI‖_F / ‖I‖_F.
+    """
+    lam, vec = principal(ref)
+    half = vec @ np.diag(1.0 / np.sqrt(lam)) @ vec.T
+    mu = np.linalg.eigvalsh(half @ (0.5 * (inertia + inertia.T)) @ half)
+    theirs, their_vec = principal(inertia)
+    angles = []
+    for i in range(3):
+        others = [lam[j] for j in range(3) if j != i]
+        if min(abs(lam[i] - o) for o in others) > 0.01 * lam[i]:
+            cos = min(1.0, abs(float(vec[:, i] @ their_vec[:, i])))
+            angles.append(math.degrees(math.acos(cos)))
+    return {"worst": float(np.abs(mu - 1.0).max()), "principal": ((theirs - lam) / lam).tolist(),
+            "axes_deg": max(angles) if angles else None,
+            "frobenius": float(np.linalg.norm(inertia - ref) / np.linalg.norm(ref))}
 
 
 # ----- weighed parts ------------------------------------------------------------------------------
@@ -326,6 +381,44 @@ def read_weighed(path: Path, known_parts: list[str]) -> list[Weighed]:
     return list(out.values())
 
 
+@dataclasses.dataclass(frozen=True)
+class PrintedParts:
+    """Weighed parts for building the model as printed (`dogger mjcf|urdf|bundle --weighed`)."""
+
+    source: str  # the CSV's path as given
+    rows: list[dict]  # part, count, weighed_g (per piece), model_g (nominal printed), ratio
+
+    @property
+    def kg(self) -> dict[str, float]:
+        """part -> kg per piece, for `build(weighed_kg=...)`."""
+        return {r["part"]: r["weighed_g"] * 1e-3 for r in self.rows}
+
+    def to_dict(self) -> dict:
+        return {"csv": self.source, "parts": self.rows}
+
+    def markdown(self) -> str:
+        lines = ["| part | pieces weighed | weighed g (per piece) | nominal model g | weighed / nominal |",
+                 "|---|---|---|---|---|"]
+        lines += [f"| {r['part']} | {r['count']} | {r['weighed_g']:.2f} | {r['model_g']:.2f} | {r['ratio']:.3f} |"
+                  for r in self.rows]
+        return "\n".join(lines)
+
+
+def printed_parts(design: Design, path: Path) -> PrintedParts:
+    """Read a weighed-parts CSV (as `read_weighed`) for the model of the parts as printed: each
+    part's mass per piece beside the nominal model's. Refuses a part this design does not have."""
+    from geometry.parts import batch_parts
+
+    known = [k.name for k in parts_for(design)]
+    bp = batch_parts(design.as_vector()[None])
+    rows = []
+    for w in read_weighed(path, known):
+        model_g = float(bp.mass[w.part][0]) * 1e3
+        rows.append({"part": w.part, "count": w.count, "weighed_g": w.per_piece_g, "model_g": model_g,
+                     "ratio": w.per_piece_g / model_g})
+    return PrintedParts(str(path), rows)
+
+
 # ----- the comparison -----------------------------------------------------------------------------
 
 @dataclasses.dataclass(frozen=True)
@@ -336,12 +429,16 @@ class Row:
     mass: float
     d_mass: float | None  # relative, vs the reference; None on the reference row
     d_com: float | None  # m
-    d_inertia: float | None  # relative Frobenius
+    d_inertia: float | None  # relative, worst direction (inertia_errors()["worst"])
     ok: bool
+    inertia_detail: dict | None = None  # inertia_errors(): principal moments, axes, Frobenius
 
     def to_dict(self) -> dict:
+        detail = self.inertia_detail or {}
         d = {"body": self.body, "source": self.source, "mass_kg": self.mass, "d_mass_rel": self.d_mass,
-             "d_com_m": self.d_com, "d_inertia_rel_frobenius": self.d_inertia, "ok": self.ok}
+             "d_com_m": self.d_com, "d_inertia_rel": self.d_inertia,
+             "d_principal_moments_rel": detail.get("principal"), "d_principal_axes_deg": detail.get("axes_deg"),
+             "d_inertia_rel_frobenius": detail.get("frobenius"), "ok": self.ok}
         if self.props is not None:
             d |= {"com_m": self.props.com.tolist(), "inertia_kg_m2": self.props.inertia.tolist()}
         return d
@@ -388,7 +485,10 @@ class Report:
         if abs(r.d_mass) > t.mass:
             bits.append(f"mass {r.d_mass * 100:+.2f} % (limit {t.mass * 100:g} %)")
         if r.d_inertia is not None and r.d_inertia > t.inertia:
-            bits.append(f"inertia {r.d_inertia * 100:.2f} % (limit {t.inertia * 100:g} %)")
+            moments = ", ".join(f"{v * 100:+.2f}" for v in r.inertia_detail["principal"])
+            axes = r.inertia_detail["axes_deg"]
+            bits.append(f"inertia {r.d_inertia * 100:.2f} % in its worst direction (limit {t.inertia * 100:g} %; "
+                        f"principal moments {moments} %" + ("" if axes is None else f", axes {axes:.1f}°") + ")")
         if r.d_com is not None and r.d_com > t.com_m:
             bits.append(f"CoM {r.d_com * 1e3:.2f} mm (limit {t.com_m * 1e3:g} mm)")
         return f"{r.body} [{r.source} vs {REFERENCE}]: " + ", ".join(bits)
@@ -404,9 +504,10 @@ class Report:
 def _compare(body: str, source: str, p: MassProps, ref: MassProps, tol: Tolerances) -> Row:
     d_mass = (p.mass - ref.mass) / ref.mass
     d_com = float(np.linalg.norm(p.com - ref.com))
-    d_inertia = float(np.linalg.norm(p.inertia - ref.inertia) / np.linalg.norm(ref.inertia))
+    detail = inertia_errors(p.inertia, ref.inertia)
+    d_inertia = detail["worst"]
     ok = abs(d_mass) <= tol.mass and d_inertia <= tol.inertia and d_com <= tol.com_m
-    return Row(body, source, p, p.mass, d_mass, d_com, d_inertia, ok)
+    return Row(body, source, p, p.mass, d_mass, d_com, d_inertia, ok, detail)
 
 
 def legs_option(text: str) -> tuple[str, ...]:
@@ -428,7 +529,7 @@ def report_bodies(legs: tuple[str, ...]) -> list[str]:
     return [names.TORSO] + hips + rest
 
 
-def run_check(design: Design, *, legs: tuple[str, ...] = ("FL",), weighed: Path | None = None,
+def run_check(design: Design, *, legs: tuple[str, ...] = names.LEGS, weighed: Path | None = None,
               cad_urdf: Path | None = None, name_map: Path | None = None,
               tolerances: Tolerances | None = None) -> Report:
     """Compare every source for the torso, the hips and the bodies of `legs`; see the module docstring."""
@@ -481,11 +582,11 @@ def render(report: Report, console) -> None:
     t = report.tolerances
     d = report.design
     table = Table(title=f"inertia-check {d.label()}: each source vs the {REFERENCE} solids "
-                        f"(mass ±{t.mass * 100:g} %, inertia ±{t.inertia * 100:g} % Frobenius, "
+                        f"(mass ±{t.mass * 100:g} %, inertia ±{t.inertia * 100:g} % in its worst direction, "
                         f"CoM {t.com_m * 1e3:g} mm)", title_justify="left")
     for col, justify in (("body", "left"), ("source", "left"), ("mass g", "right"), ("Δ mass", "right"),
                          ("CoM x, y, z mm", "right"), ("Δ CoM mm", "right"),
-                         ("Ixx, Iyy, Izz kg·m²", "right"), ("Δ I", "right"), ("", "left")):
+                         ("principal moments kg·m²", "right"), ("Δ I", "right"), ("", "left")):
         table.add_column(col, justify=justify, no_wrap=col in ("body", "source"))
     rows = report.rows
     for i, r in enumerate(rows):
@@ -494,7 +595,7 @@ def render(report: Report, console) -> None:
         com = inertia = "" if r.props is None else None
         if r.props is not None:
             com = ", ".join(_fixed(v * 1e3, 2) for v in r.props.com)
-            inertia = ", ".join(f"{v:.4e}" for v in np.diag(r.props.inertia))
+            inertia = ", ".join(f"{v:.4e}" for v in principal(r.props.inertia)[0])
         red = lambda s, bad: f"[red]{s}[/]" if bad else s  # noqa: E731
         table.add_row(
             r.body if (i == 0 or rows[i - 1].body != r.body) else "", r.source, f"{r.mass * 1e3:.2f}",

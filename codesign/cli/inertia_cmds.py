@@ -3,31 +3,14 @@
 
 from __future__ import annotations
 
-import contextlib
 import json
-import os
 from pathlib import Path
-from typing import Iterator, Optional
+from typing import Optional
 
 import typer
 
-from codesign.cli._common import console, fail, refusals
+from codesign.cli._common import console, refusals
 from codesign.cli.geometry_cmds import DESIGN_HELP
-
-
-@contextlib.contextmanager
-def _refusals() -> Iterator[None]:
-    """`refusals()`, with the message escaped for rich: ours quote TOML like `[links]`, which rich
-    would otherwise take for markup and drop."""
-    from rich.markup import escape
-
-    with refusals():
-        try:
-            yield
-        except (ValueError, OSError, KeyError) as exc:
-            if os.environ.get("DOGGER_TRACEBACK"):
-                raise
-            fail(escape(str(exc) or exc.__class__.__name__))
 
 
 def inertia_check(
@@ -41,16 +24,16 @@ def inertia_check(
         None, "--name-map",
         help='TOML with a \\[links] table our_body = "their_link" for --cad-urdf ("" skips a body); '
              "default: the link names of `dogger urdf`."),
-    leg: str = typer.Option("FL", "--leg", help="Leg(s) to list: FL, FR, RL, RR (comma-separated) or all."),
+    leg: str = typer.Option("all", "--leg", help="Leg(s) to list: FL, FR, RL, RR (comma-separated) or all."),
     mass_tol: float = typer.Option(1.0, "--mass-tol", help="Mass tolerance, % of the CAD value."),
     inertia_tol: float = typer.Option(2.0, "--inertia-tol",
-                                      help="Inertia tolerance, % (relative Frobenius norm of the tensor)."),
+                                      help="Inertia tolerance, % in the worst direction (principal moments and axes)."),
     com_tol: float = typer.Option(2.0, "--com-tol", help="CoM tolerance, mm."),
     as_json: bool = typer.Option(False, "--json", help="Print the report as JSON instead of tables."),
 ) -> None:
     """Mass, CoM and inertia of each body from the CAD solids, the meshes and the MJCF (and your CAD
     URDF), side by side. Exit 1 if a body is out of tolerance, 2 on bad input."""
-    with _refusals():
+    with refusals():
         from geometry import Design
         from mjcf_builder.inertia_check import Tolerances, legs_option, render, run_check
 
@@ -73,15 +56,18 @@ def urdf(
     out: Path = typer.Option(..., "--out", "-o", help="Output directory (created; must be empty)."),
     force: bool = typer.Option(False, "--force", help="Replace a non-empty output directory."),
     meshes: bool = typer.Option(True, "--meshes/--no-meshes", help="Visual meshes of the printed parts."),
+    weighed: Optional[Path] = typer.Option(
+        None, "--weighed", help="CSV of the printed parts' scale masses (part,mass_g[,count], as inertia-check): "
+                                "build the model of the parts as printed."),
 ) -> None:
     """Write dogger.urdf (links and inertials as the MJCF, loops as mimic joints), meshes/ and a README."""
-    with _refusals():
+    with refusals():
         from geometry import Design
         from mjcf_builder.urdf import write_urdf_dir
 
         d = Design.parse(design)
         with console.status(f"writing the URDF of {d.label()} ..."):
-            s = write_urdf_dir(d, out, force=force, meshes=meshes)
+            s = write_urdf_dir(d, out, force=force, meshes=meshes, weighed=weighed)
     console.print(f"[bold]{s['label']}[/] → {s['path']}: {s['total_mass_kg']:.3f} kg, {s['links']} links "
                   f"({s['frame_links']} massless mimic frames), {len(s['actuated_joints'])} motor joints, "
                   f"{len(s['mimic_joints'])} mimic joints, {len(s['meshes'])} meshes")

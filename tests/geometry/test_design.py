@@ -30,6 +30,9 @@ def test_parse_numbers_and_toml_round_trip(tmp_path):
     ("1,1,nan,20,1", "foot_scale", ["nan", "not finite"]),
     ("1,1,inf,20,1", "foot_scale", ["inf"]),
     ("1,1,x,20,1", "foot_scale", ["'x'", "not a number"]),
+    ("0.7_5,1,1,0,0", "thigh_scale", ["'0.7_5'", "not a number"]),  # float() reads it as 0.75
+    ("1,1,1,2_0,1", "wheel_diameter_mm", ["'2_0'", "not a number"]),
+    ("1,1,1,20,\u0663", "spring_offset_mm", ["not a number"]),  # an Arabic-Indic 3, also read by float()
 ])
 def test_refusals_name_field_value_and_range(text, field, words):
     with pytest.raises(DesignError) as err:

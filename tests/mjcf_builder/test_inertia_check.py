@@ -54,18 +54,20 @@ def test_d1star_passes_with_cad_mesh_and_mjcf_side_by_side():
     result = invoke()
     assert result.exit_code == 0, result.output
     for text in ("FL_thigh", "FL_knee_rod", "torso", "FL_hip", "(robot total)", "mesh", "MJCF",
-                 "ok: 11 bodies and the total mass agree across CAD, mesh, MJCF", "RR_hip"):
+                 "ok: 29 bodies and the total mass agree across CAD, mesh, MJCF", "RR_hip", "RR_foot"):
         assert text in result.output
     report = json.loads(invoke("--json").stdout)
     assert report["ok"] and report["reference"] == "CAD"
     rows = [r for r in report["rows"] if r["body"] != "(robot total)"]
-    assert {r["body"] for r in rows} == ({names.TORSO} | {names.body(leg, "hip") for leg in names.LEGS}
-                                         | {names.body("FL", p) for p in names.LEG_BODIES})
+    # all four legs by default
+    assert {r["body"] for r in rows} == ({names.TORSO} | {names.body(leg, p) for leg in names.LEGS
+                                                          for p in names.LEG_BODIES})
     for r in rows:
         if r["source"] == "MJCF":  # the mass table is exact: CAD and MJCF agree to rounding
-            assert abs(r["d_mass_rel"]) < 1e-9 and r["d_inertia_rel_frobenius"] < 1e-9 and r["d_com_m"] < 1e-9
+            assert abs(r["d_mass_rel"]) < 1e-9 and r["d_inertia_rel"] < 1e-9 and r["d_com_m"] < 1e-9
         if r["source"] == "mesh":
-            assert abs(r["d_mass_rel"]) < 0.01 and r["d_inertia_rel_frobenius"] < 0.02
+            assert abs(r["d_mass_rel"]) < 0.01 and r["d_inertia_rel"] < 0.02
+            assert r["d_inertia_rel_frobenius"] <= r["d_inertia_rel"] + 1e-12
     thigh = next(r for r in rows if r["body"] == "FL_thigh" and r["source"] == "CAD")
     assert thigh["mass_kg"] == pytest.approx(cad_parts(D1STAR)["thigh"].moments.mass + 0.024 + 0.012)
 
@@ -85,6 +87,66 @@ def test_own_urdf_passes_and_a_perturbed_link_fails_by_name(our_urdf, tmp_path):
     assert "FAIL FL_thigh" not in result.output
     # the robot total moves by far less than 1 %: only the link fails
     assert not has(result.output, "FAIL (robot total)")
+
+
+def _set_inertia(urdf, link: str, tensor: np.ndarray, out):
+    tree = ET.parse(urdf)
+    el = tree.getroot().find(f"link[@name='{link}']/inertial/inertia")
+    for n, (i, j) in {"ixx": (0, 0), "ixy": (0, 1), "ixz": (0, 2), "iyy": (1, 1), "iyz": (1, 2), "izz": (2, 2)}.items():
+        el.set(n, repr(float(tensor[i, j])))
+    tree.write(out)
+    return out
+
+
+def _tensor(urdf, link: str) -> np.ndarray:
+    el = ET.parse(urdf).getroot().find(f"link[@name='{link}']/inertial/inertia")
+    k = {n: float(el.get(n)) for n in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
+    return np.array([[k["ixx"], k["ixy"], k["ixz"]], [k["ixy"], k["iyy"], k["iyz"]], [k["ixz"], k["iyz"], k["izz"]]])
+
+
+@pytest.mark.parametrize("leg", ["FL", "RR"])
+def test_ten_percent_on_the_smallest_moment_of_a_foot_fails(our_urdf, tmp_path, leg):
+    """The Frobenius norm, dominated by the large moments, read this as ~1 % and passed it."""
+    link = names.body(leg, "foot")
+    tensor = _tensor(our_urdf, link)
+    lam, axes = np.linalg.eigh(tensor)
+    lam[0] *= 1.10
+    bad = _set_inertia(our_urdf, link, axes @ np.diag(lam) @ axes.T, tmp_path / "smallest.urdf")
+    result = invoke("--cad-urdf", str(bad), "--json")  # every leg by default: RR is checked too
+    assert result.exit_code == 1, result.output
+    row = next(r for r in json.loads(result.stdout)["rows"] if r["body"] == link and r["source"] == "CAD URDF")
+    assert row["d_inertia_rel"] == pytest.approx(0.10, rel=1e-6)
+    assert row["d_principal_moments_rel"][0] == pytest.approx(0.10, rel=1e-6)
+    assert row["d_inertia_rel_frobenius"] < 0.02  # what the old check measured
+    text = invoke("--cad-urdf", str(bad)).output
+    assert has(text, f"FAIL {link} [CAD URDF vs CAD]: inertia 10.00 % in its worst direction")
+    assert "\\[" not in text  # square brackets printed once, not escaped twice
+
+
+def test_turned_principal_axes_fail(our_urdf, tmp_path):
+    link = names.body("FL", "thigh")
+    tensor = _tensor(our_urdf, link)
+    a = np.radians(10.0)
+    rot = np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
+    bad = _set_inertia(our_urdf, link, rot @ tensor @ rot.T, tmp_path / "turned.urdf")
+    result = invoke("--cad-urdf", str(bad), "--json")
+    assert result.exit_code == 1
+    row = next(r for r in json.loads(result.stdout)["rows"] if r["body"] == link and r["source"] == "CAD URDF")
+    assert row["d_principal_axes_deg"] == pytest.approx(10.0, abs=0.5)
+    assert max(abs(v) for v in row["d_principal_moments_rel"]) < 1e-9  # same moments, turned axes
+
+
+@pytest.mark.parametrize("tensor, message", [
+    (np.diag([1e-5, np.nan, 1e-5]), "is not a finite number"),
+    (np.diag([1e-5, -1e-5, 1e-5]), "is not positive definite"),
+    (np.array([[1e-5, 2e-5, 0], [2e-5, 1e-5, 0], [0, 0, 1e-5]]), "is not positive definite"),
+    (np.diag([1e-6, 1e-6, 1e-4]), "break the triangle inequality"),
+])
+def test_unphysical_inertia_in_their_urdf_is_refused(our_urdf, tmp_path, tensor, message):
+    bad = _set_inertia(our_urdf, names.body("RL", "shank"), tensor, tmp_path / "unphysical.urdf")
+    result = invoke("--cad-urdf", str(bad))
+    assert result.exit_code == 2, result.output
+    assert has(result.output, "link 'RL_shank' (our RL_shank)") and has(result.output, message)
 
 
 def test_their_inertia_in_principal_axes_is_rotated_back(our_urdf, tmp_path):
@@ -108,8 +170,8 @@ def test_their_inertia_in_principal_axes_is_rotated_back(our_urdf, tmp_path):
     result = invoke("--cad-urdf", str(principal), "--leg", "all", "--json")
     assert result.exit_code == 0, result.output
     rows = [r for r in json.loads(result.stdout)["rows"]
-            if r["source"] == "CAD URDF" and r["d_inertia_rel_frobenius"] is not None]
-    assert len(rows) == 29 and max(r["d_inertia_rel_frobenius"] for r in rows) < 1e-9
+            if r["source"] == "CAD URDF" and r["d_inertia_rel"] is not None]
+    assert len(rows) == 29 and max(r["d_inertia_rel"] for r in rows) < 1e-9
 
 
 def test_name_map_renames_and_skips_links(our_urdf, tmp_path):
@@ -119,7 +181,7 @@ def test_name_map_renames_and_skips_links(our_urdf, tmp_path):
     missing = invoke("--cad-urdf", str(theirs))
     assert missing.exit_code == 2
     assert has(missing.output, "has no link 'FL_thigh' for our body FL_thigh")
-    assert has(missing.output, '[links] FL_thigh = "<their link>"')
+    assert has(missing.output, '[links] FL_thigh = "<their link>"') and "\\[links]" not in missing.output
     mapping = tmp_path / "map.toml"
     mapping.write_text('[links]\nFL_thigh = "thigh_fl_1"\nFL_knee_rod = ""\n')
     ok = invoke("--cad-urdf", str(theirs), "--name-map", str(mapping), "--json")
