@@ -162,8 +162,8 @@ def _versions() -> dict[str, str]:
     return out
 
 
-def write_manifest(root: Path, config: DeployConfig) -> dict[str, Any]:
-    manifest = {
+def write_manifest(root: Path, config: DeployConfig, extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    manifest = dict(extra or {}) | {
         "format": BUNDLE_FORMAT,
         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "design": list(config.design.vector),
@@ -189,7 +189,8 @@ def _model_file(mjcf_dir: Path, deploy_params: Mapping[str, Any]) -> str:
 
 
 def write_bundle(policy_arrays: Mapping[str, Any], design_vector: Any, deploy_params: Mapping[str, Any],
-                 mjcf_dir: str | Path, out_dir: str | Path, *, overwrite: bool = False) -> Path:
+                 mjcf_dir: str | Path, out_dir: str | Path, *, overwrite: bool = False,
+                 manifest_extra: Mapping[str, Any] | None = None) -> Path:
     """Write a bundle directory atomically and return its path.
 
     Args:
@@ -199,6 +200,7 @@ def write_bundle(policy_arrays: Mapping[str, Any], design_vector: Any, deploy_pa
       mjcf_dir: the design's MJCF directory, copied to model/.
       out_dir: the bundle directory to create.
       overwrite: replace an existing `out_dir`.
+      manifest_extra: more manifest entries (the model's `weighed` printed parts, None if nominal).
 
     Raises:
       BundleError: bad arrays or parameters, or an existing `out_dir` without `overwrite`.
@@ -216,7 +218,7 @@ def write_bundle(policy_arrays: Mapping[str, Any], design_vector: Any, deploy_pa
         shutil.copytree(mjcf, tmp / rb.MODEL_DIR)
         (tmp / rb.POLICY_FILE).write_bytes(onnx_bytes)
         (tmp / rb.DEPLOY_FILE).write_text(config.to_toml())
-        write_manifest(tmp, config)
+        write_manifest(tmp, config, manifest_extra)
         rb.load_bundle(tmp)
     log.info("bundle written to %s", out)
     return out

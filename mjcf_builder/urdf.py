@@ -297,25 +297,29 @@ def _write_meshes(design: Design, folder: Path) -> dict[str, str]:
     return files
 
 
-def write_urdf_dir(design: Design, out: Path, *, force: bool = False, meshes: bool = True) -> dict:
-    """Write dogger.urdf, meshes/ and README.md into `out` (temp dir, renamed when complete)."""
+def write_urdf_dir(design: Design, out: Path, *, force: bool = False, meshes: bool = True,
+                   weighed: Path | None = None) -> dict:
+    """Write dogger.urdf, meshes/ and README.md into `out` (temp dir, renamed when complete).
+    `weighed`: the printed parts' scale masses (CSV), as `write_model_dir`."""
     import mujoco
 
     from mjcf_builder.build import build
+    from mjcf_builder.inertia_check import printed_parts
     from printable.staging import check_output_dir, staged_dir
 
     out = Path(out)
+    printed = printed_parts(design, weighed) if weighed is not None else None  # refuse before writing
     check_output_dir(out, force)
     with staged_dir(out) as tmp:
         mesh_files = _write_meshes(design, tmp / MESH_DIR) if meshes else None
-        model = build(design).compile()
+        model = build(design, weighed_kg=printed.kg if printed else None).compile()
         root = robot_element(design, model, mesh_files)
         ET.ElementTree(root).write(tmp / URDF_FILE, encoding="utf-8", xml_declaration=True)
-        summary = _summary(design, model, root, tmp / URDF_FILE)
+        summary = _summary(design, model, root, tmp / URDF_FILE) | {"weighed": printed.to_dict() if printed else None}
         loaded = mujoco.MjModel.from_xml_path(str(tmp / URDF_FILE))  # refuse a URDF MuJoCo cannot load
         if abs(float(loaded.body_mass.sum()) - summary["total_mass_kg"]) > 1e-6:
             raise RuntimeError("MuJoCo reads another total mass from the URDF than the MJCF has")
-        (tmp / "README.md").write_text(_readme(design, model, summary))
+        (tmp / "README.md").write_text(_readme(design, model, summary, printed))
     return summary | {"path": str(out / URDF_FILE)}
 
 
@@ -332,7 +336,15 @@ def _summary(design: Design, model, root: ET.Element, path: Path) -> dict:
     }
 
 
-def _readme(design: Design, model, s: dict) -> str:
+def _readme(design: Design, model, s: dict, printed=None) -> str:
+    weighed = "" if printed is None else f"""
+## Printed parts as weighed
+
+Built from the scale masses in `{printed.source}` (`--weighed`): each listed part has its weighed mass,
+its inertia scaled by the same ratio and its centre of mass kept; unlisted parts keep the nominal mass.
+
+{printed.markdown()}
+"""
     rows = "\n".join(f"| {name} | {mass * 1e3:.1f} |" for name, mass in s["body_mass_kg"].items())
     rel = "\n".join(
         f"| `<leg>_{p}` | {a:+g}·knee_motor {b:+g}·hip_pitch | `<leg>_{p}__hip_pitch` ({b:+g}) "
@@ -403,6 +415,6 @@ and cannot be written on one URDF joint: keep it in the controller.
 | link | mass (g) |
 |---|---|
 {rows}
-
+{weighed}
 License: Apache-2.0, as the Dogger toolkit.
 """

@@ -86,6 +86,9 @@ def bundle(
     out: Path = typer.Option(..., "--out", "-o", help="Bundle directory to create."),
     force: bool = typer.Option(False, "--force", help="Replace an existing bundle."),
     meshes: bool = typer.Option(True, "--meshes/--no-meshes", help="Visual meshes in the bundled model."),
+    weighed: Optional[Path] = typer.Option(
+        None, "--weighed", help="CSV of the printed parts' scale masses (part,mass_g[,count], as inertia-check): "
+                                "build the model of the parts as printed."),
 ) -> None:
     """Policy as ONNX (normaliser inside) + deploy.toml + the design's MJCF + checksums, for the robot."""
     with refusals():
@@ -102,8 +105,9 @@ def bundle(
             raise FileExistsError(f"{out} exists; pass --force to replace it")
         arrays = policy_arrays(checkpoint_file(policy))
         with tempfile.TemporaryDirectory() as tmp:
-            write_model_dir(d, Path(tmp) / "mjcf", meshes=meshes)
-            write_bundle(arrays, d.as_vector(), deploy_params_from_spec(d), Path(tmp) / "mjcf", out, overwrite=force)
+            model = write_model_dir(d, Path(tmp) / "mjcf", meshes=meshes, weighed=weighed)
+            write_bundle(arrays, d.as_vector(), deploy_params_from_spec(d), Path(tmp) / "mjcf", out, overwrite=force,
+                         manifest_extra={"weighed": model["weighed"]})
     console.print(f"bundle for {d.label()} → {out} (policy.onnx, deploy.toml, model/, manifest.json)")
     console.print(f"try it on emulated motors: dogger robot sim {out} --schedule task1")
 
