@@ -23,6 +23,7 @@ revolute joints that a ROS controller (or `joint_state_publisher`) drives.
 from __future__ import annotations
 
 import json
+import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -51,6 +52,15 @@ MASTERS = ("hip_pitch", "knee_motor")  # the order of the two coaxial parts, par
 # keep the visuals, and give the massless frame links MuJoCo's minimum mass and inertia.
 MUJOCO_COMPILER = {"fusestatic": "false", "discardvisual": "false",
                    "boundmass": "1e-10", "boundinertia": "1e-14"}
+# The massless frame links of the mimic variant carry this tiny inertial (10 mg; 0.16 g in all, 0.003 % of
+# the robot): Gazebo's URDF reader drops a link without one, and its child joints with it.
+FRAME_MASS = 1e-5  # kg
+FRAME_INERTIA = 1e-9  # kg m², each principal moment
+# "mimic": the passive hinges follow the motors through <mimic> joints (one tree, the 12 motor joints
+# drive it); "open-loop": the MJCF's spanning tree with every hinge a plain joint and the loop cuts
+# listed in the README (pinocchio, which refuses these mimics, loads it; close the loops yourself).
+VARIANTS = ("mimic", "open-loop")
+PACKAGE_NAME = re.compile(r"[a-z][a-z0-9_]*")  # a ROS package name (REP 144)
 LINK_RGBA = (0.9, 0.55, 0.2, 1.0)
 DRIVE_RGBA = (0.75, 0.75, 0.78, 1.0)
 
@@ -157,7 +167,9 @@ def _geometry(parent: ET.Element, model, g: int) -> None:
 
 
 def _primitive(link: ET.Element, model, g: int, tag: str, material: str | None = None) -> None:
-    el = ET.SubElement(link, tag, name=model.geom(g).name or f"{link.get('name')}_{tag}_{g}")
+    name = model.geom(g).name or f"{link.get('name')}_{tag}_{g}"
+    # a geom that is both writes two elements: the collision one named apart (pinocchio warns on twins)
+    el = ET.SubElement(link, tag, name=f"{name}_collision" if tag == "collision" and model.geom(g).name else name)
     _origin(el, model.geom_pos[g], quat_to_matrix(model.geom_quat[g]))
     _geometry(el, model, g)
     if material:
@@ -191,17 +203,25 @@ def _joint(robot: ET.Element, name: str, jtype: str, parent: str, child: str, xy
 
 # ----- the robot ----------------------------------------------------------------------------------
 
+def _motor(joint_name: str) -> bool:
+    leg, _, rest = joint_name.partition("_")
+    return leg in names.LEGS and rest in names.MOTOR_JOINTS
+
+
 def _passive_of(joint_name: str) -> tuple[str, str] | None:
     leg, _, rest = joint_name.partition("_")
     return (leg, rest) if leg in names.LEGS and rest in DEPENDENT else None
 
 
 def robot_element(design: Design, model, meshes: dict[str, str] | None,
-                  spec: RobotSpec | None = None) -> ET.Element:
+                  spec: RobotSpec | None = None, variant: str = "mimic") -> ET.Element:
     """The <robot> element of `design` from its compiled MJCF `model` (robot only, no scene).
 
     meshes: part name -> mesh file name relative to the URDF (None: the MJCF's primitive visuals).
+    variant: one of VARIANTS.
     """
+    if variant not in VARIANTS:
+        raise ValueError(f"variant = {variant!r}; allowed: {', '.join(VARIANTS)}")
     import mujoco
 
     from geometry.kinematics import LegLengths, frame_points
@@ -268,9 +288,21 @@ def robot_element(design: Design, model, meshes: dict[str, str] | None,
             _joint(robot, jname, "revolute", parent_link, child_link,
                    limit={"lower": lo, "upper": hi, "effort": effort, "velocity": velocity}, **args)
             continue
+        if variant == "open-loop":  # a plain hinge, its range where the MJCF has one (knee, knee_rod)
+            limit = {"effort": 0.0, "velocity": velocity}
+            if model.jnt_limited[j]:
+                limit |= dict(zip(("lower", "upper"), model.jnt_range[j]))
+            _joint(robot, jname, "revolute" if model.jnt_limited[j] else "continuous", parent_link, child_link,
+                   limit=limit, **args)
+            continue
         leg, name = passive
         frame = frame_link_name(leg, name)
-        ET.SubElement(robot, "link", name=frame)  # massless: it only carries the coaxial split
+        frame_link = ET.SubElement(robot, "link", name=frame)  # it only carries the coaxial split
+        inertial = ET.SubElement(frame_link, "inertial")
+        _origin(inertial, np.zeros(3))
+        ET.SubElement(inertial, "mass", value=_num(FRAME_MASS))
+        ET.SubElement(inertial, "inertia", {k: _num(FRAME_INERTIA if k in ("ixx", "iyy", "izz") else 0.0)
+                                            for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")})
         coef = dict(zip(("knee_motor", "hip_pitch"), DEPENDENT[name]))
         first, second = MASTERS
         limit = {"effort": effort, "velocity": velocity}
@@ -298,9 +330,10 @@ def _write_meshes(design: Design, folder: Path) -> dict[str, str]:
 
 
 def write_urdf_dir(design: Design, out: Path, *, force: bool = False, meshes: bool = True,
-                   weighed: Path | None = None) -> dict:
+                   weighed: Path | None = None, package: str | None = None, variant: str = "mimic") -> dict:
     """Write dogger.urdf, meshes/ and README.md into `out` (temp dir, renamed when complete).
-    `weighed`: the printed parts' scale masses (CSV), as `write_model_dir`."""
+    `weighed`: the printed parts' scale masses (CSV), as `write_model_dir`; `package`: write the mesh
+    paths as package://<package>/meshes/...; `variant`: one of VARIANTS."""
     import mujoco
 
     from mjcf_builder.build import build
@@ -308,17 +341,28 @@ def write_urdf_dir(design: Design, out: Path, *, force: bool = False, meshes: bo
     from printable.staging import check_output_dir, staged_dir
 
     out = Path(out)
+    if variant not in VARIANTS:
+        raise ValueError(f"--variant {variant!r}: allowed: {', '.join(VARIANTS)}")
+    if package is not None and not PACKAGE_NAME.fullmatch(package):
+        raise ValueError(f"--package {package!r}: a ROS package name is lower case letters, digits and _, "
+                         "starting with a letter")
     printed = printed_parts(design, weighed) if weighed is not None else None  # refuse before writing
     check_output_dir(out, force)
     with staged_dir(out) as tmp:
         mesh_files = _write_meshes(design, tmp / MESH_DIR) if meshes else None
         model = build(design, weighed_kg=printed.kg if printed else None).compile()
-        root = robot_element(design, model, mesh_files)
+        root = robot_element(design, model, mesh_files, variant=variant)
         ET.ElementTree(root).write(tmp / URDF_FILE, encoding="utf-8", xml_declaration=True)
-        summary = _summary(design, model, root, tmp / URDF_FILE) | {"weighed": printed.to_dict() if printed else None}
+        summary = _summary(design, model, root, tmp / URDF_FILE) | {
+            "weighed": printed.to_dict() if printed else None, "variant": variant, "package": package}
         loaded = mujoco.MjModel.from_xml_path(str(tmp / URDF_FILE))  # refuse a URDF MuJoCo cannot load
-        if abs(float(loaded.body_mass.sum()) - summary["total_mass_kg"]) > 1e-6:
+        frames = summary["frame_links"] * FRAME_MASS
+        if abs(float(loaded.body_mass.sum()) - summary["total_mass_kg"] - frames) > 1e-6:
             raise RuntimeError("MuJoCo reads another total mass from the URDF than the MJCF has")
+        if package is not None:  # checked with relative paths above; ROS resolves package:// itself
+            text = (tmp / URDF_FILE).read_text()
+            (tmp / URDF_FILE).write_text(text.replace(f'filename="{MESH_DIR}/', f'filename="package://{package}/{MESH_DIR}/'))
+            summary["meshes"] = [f"package://{package}/{m}" for m in summary["meshes"]]
         (tmp / "README.md").write_text(_readme(design, model, summary, printed))
     return summary | {"path": str(out / URDF_FILE)}
 
@@ -331,7 +375,8 @@ def _summary(design: Design, model, root: ET.Element, path: Path) -> dict:
         "total_mass_kg": float(model.body_mass.sum()),
         "body_mass_kg": {model.body(b).name: float(model.body_mass[b]) for b in range(1, model.nbody)},
         "links": len(root.findall("link")), "frame_links": len(mimic) // 2, "joints": len(joints),
-        "actuated_joints": [j.get("name") for j in joints if j.find("mimic") is None], "mimic_joints": mimic,
+        "actuated_joints": [j.get("name") for j in joints if _motor(j.get("name"))], "mimic_joints": mimic,
+        "passive_joints": [j.get("name") for j in joints if j.find("mimic") is None and not _motor(j.get("name"))],
         "meshes": sorted({m.get("filename") for m in root.iter("mesh")}), "file": path.name,
     }
 
@@ -357,6 +402,21 @@ its inertia scaled by the same ratio and its centre of mass kept; unlisted parts
                      f"{b2} ({', '.join(f'{v:.1f}' for v in a2)}) |")
     lo, hi = default_spec().joint_ranges["knee_flexion"]
     armature = model.dof_armature[model.jnt_dofadr[model.joint(names.joint("FL", "hip_pitch")).id]]
+    if s["variant"] == "mimic":
+        variant_text = f"""A URDF `<mimic>` follows one joint, so each passive hinge is split into two coaxial continuous joints
+through a frame link; their sum is the MJCF hinge. With these relations the cut points above
+coincide for every motor angle. Give a URDF tool (`joint_state_publisher`, `robot_state_publisher`,
+MoveIt, yourdfpy) the 12 motor angles and it poses every link as MuJoCo does. The knee flexion limit
+{lo:g} ≤ hip_pitch − knee_motor ≤ {hi:g} rad (the MJCF range of `<leg>_knee`) lies between two motors
+and cannot be written on one joint of this variant: keep it in the controller, or use the open-loop
+variant, whose `<leg>_knee` and `<leg>_knee_rod` carry it."""
+    else:
+        variant_text = f"""This is the open-loop variant: the MJCF's tree with every hinge a plain joint (no `<mimic>`, no
+frame links). The 12 motor joints are as above; the 16 passive hinges are joints of their own
+(effort 0), `<leg>_knee` revolute in [{-hi:g}, {-lo:g}] rad and `<leg>_knee_rod` in [{lo:g}, {hi:g}] rad
+(the knee flexion stop), the others continuous. A tool that poses it from the 12 motor angles alone
+leaves the loops open: set each passive hinge to the value in the table above, or close the loops at
+the cut points (pinocchio: a 3-D contact constraint per cut)."""
     return f"""# Dogger, design {s['label']}: URDF
 
 Generated by `dogger urdf` from the design `{json.dumps(s['design'])}` and robot spec
@@ -369,7 +429,10 @@ read URDF. Total mass {s['total_mass_kg']:.4f} kg.
 - The 12 motor joints (`<leg>_hip_abduction`, `<leg>_hip_pitch`, `<leg>_knee_motor`) are revolute with
   the MJCF ranges, effort 12 N·m and velocity 30 rad/s (CyberGear), damping and friction as in the MJCF.
 - Visuals: `meshes/*.stl` (mm, scale 0.001) of the printed parts; the torso box and hip motor
-  cylinders. Collision: only the four foot contact spheres (r = 20 mm), as in the MJCF.
+  cylinders. Collision, as in the MJCF: the torso box, the four hip housings, the link capsules
+  (URDF has no capsule: their cylinder part) and the four foot contact spheres (r = 20 mm).
+- Variant `{s['variant']}` (`dogger urdf --variant mimic|open-loop`); mesh paths
+  {'`package://' + s['package'] + '/meshes/...` (`--package`)' if s['package'] else 'relative to this folder (`--package NAME` writes package://NAME/meshes/...)'}.
 
 ## Closed loops
 
@@ -389,12 +452,7 @@ of the MJCF is therefore fixed by the two motors of its leg:
 |---|---|---|
 {rel}
 
-A URDF `<mimic>` follows one joint, so each passive hinge is split into two coaxial continuous joints
-through a massless frame link; their sum is the MJCF hinge. With these relations the cut points above
-coincide for every motor angle. Give a URDF tool (`joint_state_publisher`, `robot_state_publisher`,
-MoveIt, yourdfpy) the 12 motor angles and it poses every link as MuJoCo does. The knee flexion limit
-{lo:g} ≤ hip_pitch − knee_motor ≤ {hi:g} rad (the MJCF range of `<leg>_knee`) lies between two motors
-and cannot be written on one URDF joint: keep it in the controller.
+{variant_text}
 
 ## Not in the URDF (in `dogger.xml` only)
 
@@ -410,7 +468,11 @@ and cannot be written on one URDF joint: keep it in the controller.
   (keep the root link and the visuals, minimum mass of the frame links) and turns each `<mimic>` into a joint
   equality; its torso is fixed to the world. Simulate `dogger.xml` from `dogger mjcf` instead: it has
   the loops, spring and actuators.
-- Gazebo needs an inertial on every moving link: the massless frame links would have to be given one.
+- Gazebo drops a link without an inertial (and the joints below it): the mimic variant's frame links
+  carry 10 mg each ({FRAME_INERTIA:g} kg·m²), 0.16 g in all, which is not in the MJCF.
+- pinocchio refuses this file's mimic form (a continuous joint mimicking a revolute one, and mimics
+  across branches); `--variant open-loop` writes the MJCF's spanning tree with plain joints, which it
+  loads: close the loops at the cut points above with its constraint models.
 
 | link | mass (g) |
 |---|---|

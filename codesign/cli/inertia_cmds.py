@@ -59,6 +59,11 @@ def urdf(
     weighed: Optional[Path] = typer.Option(
         None, "--weighed", help="CSV of the printed parts' scale masses (part,mass_g[,count], as inertia-check): "
                                 "build the model of the parts as printed."),
+    package: Optional[str] = typer.Option(
+        None, "--package", help="ROS package name: mesh paths become package://NAME/meshes/..."),
+    variant: str = typer.Option(
+        "mimic", "--variant", help="mimic: passive hinges as <mimic> joints of the motors; open-loop: every "
+                                   "hinge a plain joint, loops cut (pinocchio loads it)."),
 ) -> None:
     """Write dogger.urdf (links and inertials as the MJCF, loops as mimic joints), meshes/ and a README."""
     with refusals():
@@ -67,11 +72,11 @@ def urdf(
 
         d = Design.parse(design)
         with console.status(f"writing the URDF of {d.label()} ..."):
-            s = write_urdf_dir(d, out, force=force, meshes=meshes, weighed=weighed)
+            s = write_urdf_dir(d, out, force=force, meshes=meshes, weighed=weighed, package=package, variant=variant)
     console.print(f"[bold]{s['label']}[/] → {s['path']}: {s['total_mass_kg']:.3f} kg, {s['links']} links "
-                  f"({s['frame_links']} massless mimic frames), {len(s['actuated_joints'])} motor joints, "
+                  f"({s['frame_links']} mimic frame links), {len(s['actuated_joints'])} motor joints, "
                   f"{len(s['mimic_joints'])} mimic joints, {len(s['meshes'])} meshes")
-    console.print(f"closed loops as mimic joints: see {out / 'README.md'}")
+    console.print(f"closed loops ({s['variant']}): see {out / 'README.md'}")
 
 
 def register(app: typer.Typer) -> None:

@@ -14,7 +14,7 @@ from geometry import Design
 from mjcf_builder import names
 from mjcf_builder.build import build
 from mjcf_builder.urdf import (
-    DEPENDENT, URDF_FILE, check_dependent_joints, dependent_value, frame_link_name, inertia_tensor,
+    DEPENDENT, FRAME_INERTIA, FRAME_MASS, URDF_FILE, check_dependent_joints, dependent_value, frame_link_name, inertia_tensor,
     mimic_joint_name, write_urdf_dir,
 )
 
@@ -77,7 +77,7 @@ def test_loads_in_yourdfpy_with_meshes(robot, written):
     boxes = [c.name for c in contacts if c.geometry.box is not None]
     cylinders = [c.name for c in contacts if c.geometry.cylinder is not None]
     # as the MJCF: 4 foot spheres, the torso box, 4 hip housings, 5 link capsules (as cylinders) per leg
-    assert spheres == pytest.approx([0.02] * 4) and boxes == [names.TORSO_GEOM] and len(cylinders) == 4 + 20
+    assert spheres == pytest.approx([0.02] * 4) and boxes == [f"{names.TORSO_GEOM}_collision"] and len(cylinders) == 4 + 20
 
 
 def test_links_carry_the_mjcf_inertials(robot, mjcf):
@@ -91,13 +91,13 @@ def test_links_carry_the_mjcf_inertials(robot, mjcf):
         total += inertial.mass
     assert abs(total - mjcf.body_mass.sum()) < 1e-6
     frames = [link for name, link in robot.link_map.items() if name.endswith("_frame")]
-    assert len(frames) == 16 and all(link.inertial is None for link in frames)
+    assert len(frames) == 16 and all(link.inertial.mass == FRAME_MASS for link in frames)  # for Gazebo
 
 
 def test_loads_in_mujoco_with_the_same_masses(written, mjcf):
     out, _ = written
     m = mujoco.MjModel.from_xml_path(str(out / URDF_FILE))
-    assert abs(m.body_mass.sum() - mjcf.body_mass.sum()) < 1e-6
+    assert abs(m.body_mass.sum() - 16 * FRAME_MASS - mjcf.body_mass.sum()) < 1e-6  # + the 16 frame links
     for b in range(1, mjcf.nbody):
         u = m.body(mjcf.body(b).name).id
         assert rel(m.body_mass[u], mjcf.body_mass[b]) < 1e-6
@@ -192,7 +192,41 @@ def test_xml_is_plain_urdf_with_a_mujoco_extension(written):
     assert root.tag == "robot" and root.find("mujoco/compiler") is not None
     assert {j.get("type") for j in root.findall("joint")} == {"revolute", "continuous"}
     frame = root.find(f"link[@name='{frame_link_name('FL', 'knee')}']")
-    assert frame is not None and len(frame) == 0
+    # Gazebo drops a link without an inertial, and its child joints with it
+    assert float(frame.find("inertial/mass").get("value")) == FRAME_MASS
+    assert float(frame.find("inertial/inertia").get("izz")) == FRAME_INERTIA
+    assert all(link.find("inertial/mass") is not None for link in root.findall("link"))
+
+
+@pytest.fixture(scope="module")
+def open_loop(tmp_path_factory):
+    out = tmp_path_factory.mktemp("urdf_open") / "d1star"
+    result = runner.invoke(app, ["urdf", "--design", "d1star", "--out", str(out), "--variant", "open-loop",
+                                 "--package", "dogger_description"])
+    assert result.exit_code == 0, result.output
+    return out
+
+
+def test_open_loop_variant_is_the_mjcf_tree_with_the_knee_stops(open_loop, mjcf):
+    root = ET.parse(open_loop / URDF_FILE).getroot()
+    assert root.find(".//mimic") is None and len(root.findall("link")) == mjcf.nbody - 1
+    meshes = [m.get("filename") for m in root.iter("mesh")]
+    assert meshes and all(f.startswith("package://dogger_description/meshes/") for f in meshes)
+    robot = yourdfpy.URDF.load(str(open_loop / URDF_FILE), build_scene_graph=True, load_meshes=False)
+    lo, hi = 0.45, 2.55
+    for leg in names.LEGS:
+        knee, rod = robot.joint_map[names.joint(leg, "knee")], robot.joint_map[names.joint(leg, "knee_rod")]
+        assert knee.type == rod.type == "revolute"
+        assert (knee.limit.lower, knee.limit.upper) == pytest.approx((-hi, -lo))
+        assert (rod.limit.lower, rod.limit.upper) == pytest.approx((lo, hi))
+        assert robot.joint_map[names.joint(leg, "ankle")].type == "continuous"
+    d = _home(mjcf)  # every joint at the MJCF's home value poses every link as MuJoCo does
+    robot.update_cfg({j: float(d.qpos[mjcf.jnt_qposadr[mjcf.joint(j).id]]) for j in robot.actuated_joint_names})
+    for b in range(1, mjcf.nbody):
+        t = robot.get_transform(mjcf.body(b).name, names.TORSO)
+        assert np.abs(t[:3, 3] - d.xpos[b]).max() < 1e-12
+    readme = (open_loop / "README.md").read_text()
+    assert "open-loop variant" in readme and "package://dogger_description/meshes/" in readme
 
 
 def test_cli_writes_and_refuses(tmp_path):
@@ -208,5 +242,9 @@ def test_cli_writes_and_refuses(tmp_path):
     bad = runner.invoke(app, ["urdf", "--design", "1,1,1.4,0,0", "--out", str(tmp_path / "v")])
     assert bad.exit_code == 2 and has(bad.output, "foot_scale (λ3) = 1.4 is out of range")
     assert not (tmp_path / "v").exists()
+    for opt, value, message in (("--variant", "closed", "--variant 'closed': allowed: mimic, open-loop"),
+                                ("--package", "Dogger-Desc", "--package 'Dogger-Desc': a ROS package name")):
+        refused = runner.invoke(app, ["urdf", "--design", "d1n", "--out", str(tmp_path / "p"), opt, value])
+        assert refused.exit_code == 2 and has(refused.output, message) and not (tmp_path / "p").exists()
     nan = runner.invoke(app, ["urdf", "--design", "1,1,nan,0,0", "--out", str(tmp_path / "w")])
     assert nan.exit_code == 2 and has(nan.output, "is not finite")
