@@ -117,7 +117,13 @@ Open it with `python -m mujoco.viewer --mjcf scene.xml` (or `scene_payload.xml` 
   drive (knee motor at the hip, a rod to the shank); the PEA spring of Eq. 1 is the tendon
   `*_knee_spring` (one-sided via its spring length).
 - 12 position servos (CyberGear: ±12 N·m), IMU site with framequat, gyro and accelerometer, foot
-  sites, and a `home` keyframe standing at this design's height.
+  sites, and a `home` keyframe: the robot stands at this design's height with its controls alone
+  (static load, knee-spring feed-forward and the feet's ~2 mm sink in the targets).
+- It opens in the home pose (the default configuration is the standing pose: feet on the floor,
+  joints in range). The viewer starts with zero controls, which ask for straight legs: press
+  *Load key* (`home`) for the standing controls.
+- Knee stops as hard as the loops (also on the knee drive's rod): the motors' 12 N·m cannot push the
+  knee past [0.45, 2.55] rad. Torso box, hip housings, links and feet touch the floor.
 - Total mass {s['total_mass_kg']:.3f} kg; nq {s['nq']}, nv {s['nv']}, {s['nu']} actuators, {s['neq']} loop closures.
 
 | body | mass (g) |
