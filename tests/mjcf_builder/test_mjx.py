@@ -29,7 +29,9 @@ def test_batch_stands_and_random_actions_stay_finite(mjx_designs):
     p = model_params(vec)
     qadr = np.array([m.jnt_qposadr[m.actuator_trnid[i, 0]] for i in range(m.nu)])
     kp = jnp.asarray(m.actuator_gainprm[:, 0])
-    home = jnp.asarray(fields["key_ctrl"][:, 0])
+    # the keyframe's targets carry the spring feed-forward at the standing pose; the loop adds it at q
+    home = jnp.asarray(fields["key_ctrl"][:, 0] - spring_feedforward(np, p.standing_motor, vec[:, 3], vec[:, 4])
+                       / m.actuator_gainprm[:, 0])
     qpos0 = jnp.asarray(fields["key_qpos"][:, 0])
     wheel, offset = jnp.asarray(vec[:, 3]), jnp.asarray(vec[:, 4])
     scale = jnp.tile(jnp.asarray([0.4, 0.5, 1.2]), 4)
