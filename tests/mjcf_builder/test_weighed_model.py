@@ -17,6 +17,7 @@ from geometry.parts import batch_parts
 from mjcf_builder import names
 from mjcf_builder.build import build
 from mjcf_builder.params import body_moments, weighed_parts
+from mjcf_builder.urdf import FRAME_MASS
 from mjcf_builder.writer import write_model_dir
 
 D1STAR = Design.named("d1star")
@@ -75,7 +76,7 @@ def test_urdf_and_bundle_take_the_same_csv(csv, tmp_path, monkeypatch):
     nominal = build(D1STAR).compile()
     assert thigh - nominal.body_mass[nominal.body("RR_thigh").id] == pytest.approx(
         0.06 * nominal_g("thigh") * 1e-3, abs=1e-7)
-    assert m.body_mass.sum() == pytest.approx(
+    assert m.body_mass.sum() - 16 * FRAME_MASS == pytest.approx(  # the URDF's mimic frame links weigh 10 mg each
         nominal.body_mass.sum() + 4 * (0.06 * nominal_g("thigh") - 0.04 * nominal_g("foot")) * 1e-3, abs=1e-6)
     assert "Printed parts as weighed" in (tmp_path / "u" / "README.md").read_text()
 
@@ -95,7 +96,7 @@ def test_urdf_and_bundle_take_the_same_csv(csv, tmp_path, monkeypatch):
     from robot.observation import ACTUATOR_NAMES
 
     plant = MujocoPlant(bundle / "model" / "scene.xml", ACTUATOR_NAMES)  # what `robot sim` loads
-    assert plant.model.body_mass.sum() == pytest.approx(m.body_mass.sum(), abs=1e-6)
+    assert plant.model.body_mass.sum() == pytest.approx(m.body_mass.sum() - 16 * FRAME_MASS, abs=1e-6)
 
 
 def test_a_bad_csv_is_refused_and_nothing_is_written(tmp_path):
