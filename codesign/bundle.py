@@ -169,12 +169,13 @@ def _versions() -> dict[str, str]:
     return out
 
 
-def write_manifest(root: Path, config: DeployConfig) -> dict[str, Any]:
+def write_manifest(root: Path, config: DeployConfig, extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """manifest.json: the design (and the box it must lie in), the observation layout, versions, the
-    sha256 of every file, and its own digest over all of that (`robot.bundle.manifest_digest`)."""
+    sha256 of every file, `extra` entries (the model's weighed parts), and its own digest over all of
+    that (`robot.bundle.manifest_digest`)."""
     from geometry.design import BOX_HIGH, BOX_LOW
 
-    manifest = {
+    manifest = dict(extra or {}) | {
         "format": BUNDLE_FORMAT,
         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "design": list(config.design.vector),
@@ -202,7 +203,8 @@ def _model_file(mjcf_dir: Path, deploy_params: Mapping[str, Any]) -> str:
 
 
 def write_bundle(policy_arrays: Mapping[str, Any], design_vector: Any, deploy_params: Mapping[str, Any],
-                 mjcf_dir: str | Path, out_dir: str | Path, *, overwrite: bool = False) -> Path:
+                 mjcf_dir: str | Path, out_dir: str | Path, *, overwrite: bool = False,
+                 manifest_extra: Mapping[str, Any] | None = None) -> Path:
     """Write a bundle directory atomically and return its path.
 
     Args:
@@ -212,6 +214,7 @@ def write_bundle(policy_arrays: Mapping[str, Any], design_vector: Any, deploy_pa
       mjcf_dir: the design's MJCF directory, copied to model/.
       out_dir: the bundle directory to create.
       overwrite: replace an existing `out_dir`.
+      manifest_extra: more manifest entries (the model's `weighed` printed parts, None if nominal).
 
     Raises:
       BundleError: bad arrays or parameters, or an existing `out_dir` without `overwrite`.
@@ -229,7 +232,7 @@ def write_bundle(policy_arrays: Mapping[str, Any], design_vector: Any, deploy_pa
         shutil.copytree(mjcf, tmp / rb.MODEL_DIR)
         (tmp / rb.POLICY_FILE).write_bytes(onnx_bytes)
         (tmp / rb.DEPLOY_FILE).write_text(config.to_toml())
-        write_manifest(tmp, config)
+        write_manifest(tmp, config, manifest_extra)
         rb.load_bundle(tmp)
     log.info("bundle written to %s", out)
     return out
