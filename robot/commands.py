@@ -200,7 +200,7 @@ class ScheduleSource:
         return cmd
 
     def finished(self, now: float) -> bool:
-        return self._elapsed(now) >= self.end_s
+        return self._elapsed(now) >= self.end_s - 1e-9  # the loop's time is a sum of periods
 
 
 # ----- TCP -----------------------------------------------------------------------------

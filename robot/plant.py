@@ -49,12 +49,18 @@ class PlantState:
 
 @dataclasses.dataclass(frozen=True)
 class PlantMetrics:
-    """What a run is judged by: time, mechanical energy (Eq. 4 integrated) and distance."""
+    """What a run is judged by: time, mechanical energy (Eq. 4) and distance.
+
+    `mech_energy_j` integrates Eq. 4 at every physics step; `mech_energy_sampled_j` is Eq. 8's left
+    Riemann sum of Eq. 4 at the end of each `step(dt)` call (the control period), which is what the
+    MJX evaluation and a log of the motors' 50 Hz feedback compute (None: the plant does not keep it).
+    """
 
     time_s: float
     mech_energy_j: float
     distance_m: float
     base_height_m: float
+    mech_energy_sampled_j: float | None = None
 
 
 @runtime_checkable

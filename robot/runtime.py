@@ -141,8 +141,8 @@ class Runtime:
         self._last_cmds = self._hold(self.q)  # hold the present pose until the first period
         self.started, self.t_start = True, now
         start = getattr(self.hw.commands, "start", None)
-        if callable(start):
-            start(now)
+        if callable(start):  # a schedule's time counts from when the policy takes over
+            start(now + self.config.control.stand_up_s)
         log.info("runtime started: %d motors enabled", sum(len(b.motor_ids) for b in self.hw.legs))
         return True
 

@@ -29,8 +29,9 @@ from robot.telemetry import Telemetry
 log = logging.getLogger(__name__)
 _COUNTER = itertools.count()
 # The emulated motors answer from Python threads: on a loaded machine a reply can take longer than a
-# real motor's. Simulated time does not move while the loop waits, so a longer timeout costs nothing.
-EMULATED_REPLY_TIMEOUT_S = 0.05
+# real motor's (0.05 s missed replies on a loaded 2-core machine). Simulated time does not move while the
+# loop waits, so a longer timeout costs nothing but the wait for a motor that really is silent.
+EMULATED_REPLY_TIMEOUT_S = 0.5
 
 
 class PlantPower:
@@ -124,22 +125,63 @@ def build_emulated(config: DeployConfig, plant: Plant,
 
 @dataclasses.dataclass
 class SimReport:
-    """What `dogger robot sim` prints."""
+    """What `dogger robot sim` prints.
+
+    Distance, energies and CoT cover the policy's run: from the end of the stand-up ramp
+    (deploy.toml `control.stand_up_s`, when the schedule's clock starts) to the end, the window the
+    MJX evaluation measures. `whole_run` has the same figures with the stand-up included.
+    """
 
     seconds: float
     distance_m: float
     energy_wh: float | None  # from the emulated power board, as measured on the robot
     energy_model_wh: float  # Eq. 2-4 integrated in the physics
-    mech_energy_wh: float
+    mech_energy_wh: float  # Eq. 4 integrated at every physics step
+    mech_energy_sampled_wh: float  # Eq. 8: Eq. 4 at the end of each 20 ms period (as MJX sums it)
     cot_j_per_m: float
     cot_mech_j_per_m: float
     base_height_m: float
+    stand_up_s: float
+    commanded_m: float | None  # ∫|v_cmd| dt over the window (None: not a schedule)
+    implausible: list[str]
+    whole_run: dict[str, Any]
     run: RunReport
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
         d["run"] = self.run.to_dict()
         return d
+
+
+def _window(before, after, power_wh: tuple[float | None, float | None], system_power_w: float) -> dict[str, Any]:
+    """Distance, energies and CoT between two `PlantMetrics`."""
+    seconds = after.time_s - before.time_s
+    distance = after.distance_m - before.distance_m
+    mech_j = after.mech_energy_j - before.mech_energy_j
+    sampled_j = (after.mech_energy_sampled_j or 0.0) - (before.mech_energy_sampled_j or 0.0)
+    total_j = mech_j + system_power_w * seconds
+    board = None if power_wh[1] is None else power_wh[1] - (power_wh[0] or 0.0)
+    return {"seconds": seconds, "distance_m": distance, "energy_wh": board, "energy_model_wh": total_j / 3600.0,
+            "mech_energy_wh": mech_j / 3600.0, "mech_energy_sampled_wh": sampled_j / 3600.0,
+            "cot_j_per_m": cost_of_transport(total_j, distance),
+            "cot_mech_j_per_m": cost_of_transport(mech_j, distance)}
+
+
+def _commanded(commands: CommandSource, seconds: float, dt: float) -> float | None:
+    """∫|(vx, vy)| dt of a schedule over its first `seconds` (None for a stream)."""
+    entries = getattr(commands, "entries", None)
+    if entries is None:
+        return None
+    from robot.plausibility import commanded_distance
+
+    steps = int(round(seconds / dt))
+    cmds, k = [], 0
+    for i in range(steps):
+        t = i * dt
+        while k + 1 < len(entries) and entries[k + 1].t <= t + 1e-9:
+            k += 1
+        cmds.append(entries[k].command.as_tuple() if entries[k].t <= t + 1e-9 else (0.0, 0.0, 0.0))
+    return commanded_distance(cmds, dt)
 
 
 def simulate(bundle: Bundle, commands: CommandSource, seconds: float | None = None, *,
@@ -149,8 +191,9 @@ def simulate(bundle: Bundle, commands: CommandSource, seconds: float | None = No
 
     Args:
       bundle: a loaded bundle.
-      commands: the velocity commands (a schedule ends the run when it runs out).
-      seconds: simulated time limit (None: until the schedule ends).
+      commands: the velocity commands (a schedule starts when the stand-up ramp ends and ends the
+        run when it runs out).
+      seconds: simulated time limit, the stand-up ramp included (None: until the schedule ends).
       telemetry: where samples go.
       plant: the physics (default: MuJoCo on `model_path`).
       model_path: the MJCF (default: the bundle's model.file).
@@ -164,6 +207,16 @@ def simulate(bundle: Bundle, commands: CommandSource, seconds: float | None = No
                             imu_gyro_sensor=m.imu_gyro_sensor, torso_body=m.torso_body,
                             power=config.power_model)
     setup = build_emulated(config, plant, commands, telemetry=telemetry)
+    stand_up = config.control.stand_up_s
+    start = plant.metrics()
+    marks = {"policy": (start, 0.0)}
+
+    def mark() -> None:  # the policy takes over: the evaluation's window starts here
+        power = setup.hardware.power
+        marks["policy"] = (plant.metrics(), None if power is None else power.energy.total_wh)
+
+    if stand_up > 0:
+        setup.clock.at(setup.clock.now() + stand_up, mark)
     try:
         runtime = Runtime(config, OnnxPolicy(bundle.policy_path), setup.hardware, setup.clock)
         report = runtime.run(seconds, stop_after_trip_s=0.5, shutdown=False)
@@ -171,12 +224,23 @@ def simulate(bundle: Bundle, commands: CommandSource, seconds: float | None = No
         runtime.shutdown(damp_s=0.0)
     finally:
         setup.close()
-    mech_j = metrics.mech_energy_j
-    total_j = mech_j + config.energy.system_power_w * metrics.time_s
+    system_w = config.energy.system_power_w
+    before, board_before = marks["policy"]
+    if metrics.time_s < stand_up - 1e-9:  # the run ended inside the ramp: no policy window
+        before, board_before = metrics, report.energy_wh
+    window = _window(before, metrics, (board_before, report.energy_wh), system_w)
+    whole = _window(start, metrics, (0.0, report.energy_wh), system_w)
+    commanded = _commanded(commands, window["seconds"], 1.0 / config.control.rate_hz)
+    from robot.plausibility import implausible
+
+    fell = report.started and metrics.base_height_m < 0.5 * start.base_height_m
+    reasons = implausible(distance_m=window["distance_m"], commanded_m=commanded, cot=window["cot_j_per_m"],
+                          mech_energy_j=window["mech_energy_wh"] * 3600.0, fell=fell)
     return SimReport(
-        seconds=metrics.time_s, distance_m=metrics.distance_m,
-        energy_wh=report.energy_wh, energy_model_wh=total_j / 3600.0, mech_energy_wh=mech_j / 3600.0,
-        cot_j_per_m=cost_of_transport(total_j, metrics.distance_m),
-        cot_mech_j_per_m=cost_of_transport(mech_j, metrics.distance_m),
-        base_height_m=metrics.base_height_m, run=report,
+        seconds=window["seconds"], distance_m=window["distance_m"], energy_wh=window["energy_wh"],
+        energy_model_wh=window["energy_model_wh"], mech_energy_wh=window["mech_energy_wh"],
+        mech_energy_sampled_wh=window["mech_energy_sampled_wh"], cot_j_per_m=window["cot_j_per_m"],
+        cot_mech_j_per_m=window["cot_mech_j_per_m"], base_height_m=metrics.base_height_m,
+        stand_up_s=min(stand_up, metrics.time_s), commanded_m=commanded, implausible=reasons,
+        whole_run=whole, run=report,
     )

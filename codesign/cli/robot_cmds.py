@@ -269,8 +269,14 @@ def sim(
                       f"{report.energy_model_wh:.4f} Wh (Eq. 2-4), mech {report.mech_energy_wh:.4f} Wh")
         cot, cot_mech = _fmt(report.cot_j_per_m, " J/m", 2), _fmt(report.cot_mech_j_per_m, " J/m", 2)
         console.print(f"CoT {cot}, CoT_mech {cot_mech}, torso height at end {report.base_height_m:.3f} m")
+        if report.stand_up_s > 0:
+            w = report.whole_run
+            console.print(f"(after the {report.stand_up_s:g} s stand-up; with it: {w['seconds']:.2f} s, "
+                          f"{w['distance_m']:.3f} m, CoT {_fmt(w['cot_j_per_m'], ' J/m', 2)})")
         _print_run(report.run)
-    if report.run.trips:
+    for reason in report.implausible:
+        err_console.print(f"[bold red]implausible:[/] {reason}")
+    if report.run.trips or report.implausible:
         raise typer.Exit(1)
 
 
