@@ -138,8 +138,9 @@ class SimReport:
     energy_model_wh: float  # Eq. 2-4 integrated in the physics
     mech_energy_wh: float  # Eq. 4 integrated at every physics step
     mech_energy_sampled_wh: float  # Eq. 8: Eq. 4 at the end of each 20 ms period (as MJX sums it)
-    cot_j_per_m: float
+    cot_j_per_m: float  # E_total (Eq. 4 integrated + P_system) / Δs: what the power board measures
     cot_mech_j_per_m: float
+    cot_sampled_j_per_m: float  # (Eq. 8 sampled E_mech + P_system·T) / Δs: the MJX evaluation's accounting
     base_height_m: float
     stand_up_s: float
     commanded_m: float | None  # ∫|v_cmd| dt over the window (None: not a schedule)
@@ -164,6 +165,7 @@ def _window(before, after, power_wh: tuple[float | None, float | None], system_p
     return {"seconds": seconds, "distance_m": distance, "energy_wh": board, "energy_model_wh": total_j / 3600.0,
             "mech_energy_wh": mech_j / 3600.0, "mech_energy_sampled_wh": sampled_j / 3600.0,
             "cot_j_per_m": cost_of_transport(total_j, distance),
+            "cot_sampled_j_per_m": cost_of_transport(sampled_j + system_power_w * seconds, distance),
             "cot_mech_j_per_m": cost_of_transport(mech_j, distance)}
 
 
@@ -240,7 +242,8 @@ def simulate(bundle: Bundle, commands: CommandSource, seconds: float | None = No
         seconds=window["seconds"], distance_m=window["distance_m"], energy_wh=window["energy_wh"],
         energy_model_wh=window["energy_model_wh"], mech_energy_wh=window["mech_energy_wh"],
         mech_energy_sampled_wh=window["mech_energy_sampled_wh"], cot_j_per_m=window["cot_j_per_m"],
-        cot_mech_j_per_m=window["cot_mech_j_per_m"], base_height_m=metrics.base_height_m,
+        cot_mech_j_per_m=window["cot_mech_j_per_m"], cot_sampled_j_per_m=window["cot_sampled_j_per_m"],
+        base_height_m=metrics.base_height_m,
         stand_up_s=min(stand_up, metrics.time_s), commanded_m=commanded, implausible=reasons,
         whole_run=whole, run=report,
     )

@@ -15,6 +15,7 @@ from typing import Optional
 import typer
 
 from codesign.cli._common import console, err_console, fail, refusals
+from codesign.cli.robot_report_cmds import report as robot_report  # typer only at import
 
 
 _CAN_HELP = "four channels FL,FR,RL,RR, e.g. can0,can1,can2,can3"
@@ -269,6 +270,8 @@ def sim(
                       f"{report.energy_model_wh:.4f} Wh (Eq. 2-4), mech {report.mech_energy_wh:.4f} Wh")
         cot, cot_mech = _fmt(report.cot_j_per_m, " J/m", 2), _fmt(report.cot_mech_j_per_m, " J/m", 2)
         console.print(f"CoT {cot}, CoT_mech {cot_mech}, torso height at end {report.base_height_m:.3f} m")
+        console.print(f"CoT with E_mech sampled at the end of each period (Eq. 8, as the MJX evaluation sums "
+                      f"it): {_fmt(report.cot_sampled_j_per_m, ' J/m', 2)}")
         if report.stand_up_s > 0:
             w = report.whole_run
             console.print(f"(after the {report.stand_up_s:g} s stand-up; with it: {w['seconds']:.2f} s, "
@@ -286,4 +289,5 @@ def register(app: typer.Typer) -> None:
     robot_app.command("check")(check)
     robot_app.command("run")(run)
     robot_app.command("sim")(sim)
+    robot_app.command("report")(robot_report)
     app.add_typer(robot_app, name="robot")
