@@ -51,7 +51,9 @@ def evaluate_policy(policy: Path, designs: list[Design], *, speed: float = 0.5, 
         distance = float(np.linalg.norm(np.diff(ep.xy[i], axis=0), axis=1).sum())
         energy = float((ep.power_mech[i].sum() + P_SYSTEM_W * steps) * ep.dt)
         rows.append({"label": d.label(), "vx_mean": float(vx.mean()), "tracking_error": float(np.abs(vx - speed).mean()),
-                     "fell": bool(ep.fell[i]), "cot": energy / max(distance, 1e-9),
+                     "fell": bool(ep.fell[i]), "cot": energy / max(distance, 1e-9), "distance": distance,
+                     "commanded": abs(speed) * steps * env.dt,
+                     "energy_mech_j": float(ep.power_mech[i].sum() * ep.dt),
                      "power_mech": float(ep.power_mech[i].mean()),
                      "reward_terms": {k: float(v[i]) for k, v in ep.reward_terms.items()}})
     return rows

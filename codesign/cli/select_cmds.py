@@ -217,8 +217,9 @@ def evaluate_cmd(
             raise FileNotFoundError(f"--policy {policy}: not a run folder")
         from codesign.comparisons import compare
 
-        table, _ = compare(policy, loaded, chosen, seed=seed)
+        table, results = compare(policy, loaded, chosen, seed=seed)
     console.print(table.to_rich())
+    _flag_implausible(results, loaded, seed)
     if out is not None:
         from codesign.selection.charts import bar_chart_png
 
@@ -227,6 +228,20 @@ def evaluate_cmd(
         (out / "table.csv").write_text(table.to_csv())
         bar_chart_png({loaded.name: table}, out / "cot.png", title=f"CoT change vs d1n, {loaded.name}")
         console.print(f"wrote {out}/table.md, table.csv, cot.png")
+
+
+def _flag_implausible(results: dict, task: "Task", seed: int) -> int:
+    """Print a red line per design whose result is not believable (robot.plausibility); returns how many."""
+    from robot.plausibility import commanded_distance, implausible
+
+    commanded = commanded_distance(task.commands(seed), task.control_dt)
+    bad = 0
+    for label, r in results.items():
+        for reason in implausible(distance_m=r.distance, commanded_m=commanded, cot=r.cot,
+                                  mech_energy_j=r.energy_mech_wh * 3600.0, fell=r.fell):
+            err_console.print(f"[bold red]implausible:[/] {label}: {reason}")
+            bad += 1
+    return bad
 
 
 def consistency_cmd(

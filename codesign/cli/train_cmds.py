@@ -8,7 +8,7 @@ from typing import Optional
 import typer
 from rich.table import Table
 
-from codesign.cli._common import console, quiet_mjx_import, refusals
+from codesign.cli._common import console, err_console, quiet_mjx_import, refusals
 
 policy_app = typer.Typer(help="Evaluate trained policies.", no_args_is_help=True)
 
@@ -77,6 +77,12 @@ def evaluate(
         table.add_row(r["label"], f"{r['vx_mean']:.3f}", f"{r['tracking_error']:.3f}", "yes" if r["fell"] else "no",
                       f"{r['cot']:.1f}", f"{r['power_mech']:.1f}")
     console.print(table)
+    from robot.plausibility import implausible
+
+    for r in rows:
+        for reason in implausible(distance_m=r["distance"], commanded_m=r["commanded"], cot=r["cot"],
+                                  mech_energy_j=r["energy_mech_j"], fell=r["fell"]):
+            err_console.print(f"[bold red]implausible:[/] {r['label']}: {reason}")
     del np
 
 
