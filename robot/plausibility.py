@@ -36,7 +36,7 @@ def commanded_distance(commands: Iterable[Sequence[float]], dt: float) -> float:
 
 def implausible(*, distance_m: float, commanded_m: float | None, cot: float | None = None,
                 mech_energy_j: float | None = None, fell: bool = False,
-                reference_cot: float | None = None) -> list[str]:
+                reference_cot: float | None = None, compared_cot: float | None = None) -> list[str]:
     """Reasons a walking result is not believable (empty: plausible).
 
     Args:
@@ -46,6 +46,8 @@ def implausible(*, distance_m: float, commanded_m: float | None, cot: float | No
       mech_energy_j: E_mech of the run, J.
       fell: the run ended fallen.
       reference_cot: the MJX evaluation's CoT of the same design and task.
+      compared_cot: the CoT held against `reference_cot` (default `cot`): one on the evaluation's own
+        accounting (Eq. 8 at the control rate), where `cot` may come from a power board.
     """
     out: list[str] = []
     if fell:
@@ -66,9 +68,10 @@ def implausible(*, distance_m: float, commanded_m: float | None, cot: float | No
         lo, hi = COT_BAND
         if not lo <= cot <= hi:
             out.append(f"CoT {cot:.1f} J/m is outside the plausible {lo:g}-{hi:g} J/m")
-        if reference_cot is not None and math.isfinite(reference_cot) and reference_cot > 0:
-            f = cot / reference_cot
+        held = cot if compared_cot is None else compared_cot
+        if reference_cot is not None and math.isfinite(reference_cot) and reference_cot > 0 and math.isfinite(held):
+            f = held / reference_cot
             if not 1 / REFERENCE_FACTOR <= f <= REFERENCE_FACTOR:
-                out.append(f"CoT {cot:.1f} J/m is {f:.2f}x the evaluation's {reference_cot:.1f} J/m "
+                out.append(f"CoT {held:.1f} J/m is {f:.2f}x the evaluation's {reference_cot:.1f} J/m "
                            f"(within {REFERENCE_FACTOR:g}x expected)")
     return out

@@ -10,7 +10,10 @@ From the telemetry (JSON lines that `robot run` or `robot sim` write with `--tel
 * E: the power board's energy counter over the window;
 * E_mech and CoT_mech: Eq. 4 on the motors' feedback (τ, q̇) of every sample, summed as Eq. 8;
   E_model = E_mech + P_system·T;
-* CoT = E / Δs (E_model / Δs without a power board).
+* CoT = E / Δs (E_model / Δs without a power board), and E_model / Δs, which is on the evaluation's own
+  accounting (Eq. 8 at the control rate) and is the one held against the evaluation's CoT by the
+  plausibility check: a power board measures the integral of the motors' power, which in the
+  simulation is 1.5-2x the end-of-period samples the evaluation sums (docs/robot.md).
 
 The evaluation runs the task (cut to the logged window when that is shorter) on MJX for the bundle's
 design, unless `--no-evaluate`.
@@ -93,7 +96,8 @@ def hardware_row(samples: list[dict[str, Any]], *, stand_up_s: float, power_mode
             "commanded_m": estimate,
             "energy_wh": energy / WH, "energy_board_wh": None if e_board is None else e_board / WH,
             "energy_model_wh": e_model / WH, "energy_mech_wh": e_mech / WH,
-            "cot": per(energy), "cot_mech": per(e_mech), "trip": trips[0] if trips else None}
+            "cot": per(energy), "cot_model": per(e_model), "cot_mech": per(e_mech),
+            "trip": trips[0] if trips else None}
 
 
 def _pct(a: float | None, b: float | None) -> float | None:
@@ -148,11 +152,14 @@ def report(
                   "energy_wh": result.energy_wh, "energy_mech_wh": result.energy_mech_wh, "cot": result.cot,
                   "cot_mech": result.cot_mech, "fell": result.fell}
     reasons = implausible(distance_m=row["distance_m"], commanded_m=row["commanded_m"], cot=row["cot"],
-                          mech_energy_j=row["energy_mech_wh"] * WH, reference_cot=None if ev is None else ev["cot"])
+                          mech_energy_j=row["energy_mech_wh"] * WH, reference_cot=None if ev is None else ev["cot"],
+                          compared_cot=row["cot_model"])
     if row["trip"]:
         reasons.insert(0, f"the run tripped: {row['trip']}")
     diffs = {} if ev is None else {k: _pct(row[k], ev[k]) for k in
                                    ("distance_m", "energy_wh", "energy_mech_wh", "cot", "cot_mech")}
+    if ev is not None:
+        diffs["cot_model"] = _pct(row["cot_model"], ev["cot"])
     if as_json:
         typer.echo(json.dumps({"design": list(cfg.design.vector), "robot": row, "evaluate": ev,
                                "diff_pct": diffs, "implausible": reasons}, indent=2))
@@ -181,6 +188,8 @@ def _print(row: dict, ev: dict | None, diffs: dict, design: list[float]) -> None
             ("E_mech [Wh] (motor feedback)", f(row["energy_mech_wh"], 4), ev and f(ev["energy_mech_wh"], 4),
              p("energy_mech_wh")),
             ("CoT [J/m]", f(row["cot"]), ev and f(ev["cot"]), p("cot")),
+            ("CoT [J/m] (E_mech from feedback + P_system·T)", f(row["cot_model"]), ev and f(ev["cot"]),
+             p("cot_model")),
             ("CoT_mech [J/m]", f(row["cot_mech"]), ev and f(ev["cot_mech"]), p("cot_mech"))]
     for r in rows:
         table.add_row(*(c or "" for c in r))

@@ -42,6 +42,7 @@ def test_robot_sim_exits_1_when_the_robot_does_not_follow_its_commands(make_bund
     sched.write_text("[[schedule]]\nt = 0\nvx = 0.5\nvy = 0\nyaw = 0\n[[schedule]]\nt = 3.0\nvx = 0\nvy = 0\nyaw = 0\n")
     r = runner.invoke(app, ["robot", "sim", str(make_bundle()), "--schedule", str(sched)])
     assert r.exit_code == 1, r.output
-    assert "implausible" in r.output and "did not move" in r.output
+    flat = "".join(r.output.split())
+    assert "implausible" in flat and "didnotmove" in flat
     r = runner.invoke(app, ["robot", "sim", str(make_bundle("b2")), "--schedule", str(sched), "--json"])
     assert r.exit_code == 1 and '"implausible": [' in r.stdout and "did not move" in r.stdout

@@ -25,6 +25,13 @@ from typer.testing import CliRunner  # noqa: E402
 from codesign.cli import app  # noqa: E402
 
 runner = CliRunner()
+
+
+def has(output: str, text: str) -> bool:
+    """`text` in `output` ignoring whitespace (rich wraps long lines at the terminal width)."""
+    return "".join(text.split()) in "".join(output.split())
+
+
 STEPS = 250  # 5 s
 # A design outside the named ones: the quick study's task-2 choice, whose plant used to slide 3.4 m
 # while holding its pose (the motor law ran on the state one model timestep old).
@@ -95,23 +102,28 @@ def test_robot_report_gives_the_hardware_row_beside_the_evaluation(agreement):
     assert ev["steps"] == STEPS and ev["distance_m"] == pytest.approx(d["mjx"].distance)
     assert ev["cot"] == pytest.approx(d["mjx"].cot)
     assert rep["diff_pct"]["cot"] == pytest.approx(100 * (row["cot"] - ev["cot"]) / ev["cot"])
+    # on the evaluation's accounting (E_mech from the feedback + P_system·T) the row agrees with MJX;
+    # the power board measures the integral of the motors' power, more than the end-of-period samples
+    assert row["cot_model"] == pytest.approx(ev["cot"], rel=COT_TOL)
+    assert row["energy_board_wh"] > row["energy_model_wh"]
+    assert rep["implausible"] == []
     text = runner.invoke(app, ["robot", "report", str(d["telemetry"]), "--distance", "2.5", "--bundle",
                                str(d["bundle"]), "--no-evaluate"])
-    assert text.exit_code == 0 and "CoT_mech" in text.output and "power board" in text.output
+    assert text.exit_code == 0 and has(text.output, "CoT_mech") and has(text.output, "power board")
 
 
 def test_robot_report_flags_a_robot_that_did_not_move(agreement):
     d = agreement["designs"]["d1n"]
     r = runner.invoke(app, ["robot", "report", str(d["telemetry"]), "--distance", "0.05", "--bundle",
                             str(d["bundle"]), "--no-evaluate"])
-    assert r.exit_code == 1 and "did not move" in r.output
+    assert r.exit_code == 1 and has(r.output, "did not move")
 
 
 def test_robot_report_refuses_a_file_that_is_not_telemetry(agreement, tmp_path):
     bad = tmp_path / "t.jsonl"
     bad.write_text('{"t": 0.0}\n')
     r = runner.invoke(app, ["robot", "report", str(bad), "--bundle", str(agreement["designs"]["d1n"]["bundle"])])
-    assert r.exit_code == 2 and "not a telemetry sample" in r.output
+    assert r.exit_code == 2 and has(r.output, "not a telemetry sample")
 
 
 def test_a_held_pose_stays_put_with_positive_energy(tmp_path):
