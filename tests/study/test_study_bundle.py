@@ -9,6 +9,7 @@ study's bundle walks too when its policy does (the smoke study's 512-step policy
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 from typer.testing import CliRunner
@@ -21,10 +22,11 @@ def test_the_study_bundle_is_the_dogger_bundle_of_its_design(smoke_study, tmp_pa
 
     root = smoke_study["dir"]
     study_bundle = load_bundle(root / "bundle" / "task1")
-    ckpt = json.loads((root / "policy" / "policy.json").read_text())["checkpoint"]
+    ckpt = Path(json.loads((root / "policy" / "policy.json").read_text())["checkpoint"])
+    ckpt = ckpt if ckpt.is_absolute() else root / "policy" / ckpt
     design = ",".join(repr(v) for v in study_bundle.config.design.vector)
     out = tmp_path / "b"
-    r = CliRunner().invoke(app, ["bundle", "--policy", ckpt, "--design", design, "--out", str(out), "--no-meshes"])
+    r = CliRunner().invoke(app, ["bundle", "--policy", str(ckpt), "--design", design, "--out", str(out), "--no-meshes"])
     assert r.exit_code == 0, r.output
     ours = load_bundle(out)
     assert ours.config == study_bundle.config  # every deploy.toml key, stand_up_s = 2 included
