@@ -193,13 +193,13 @@ class QuadrupedEnv:
             last_contact=q.contact, feet_pos=feet, step=step, rng=rng,
         )
         metrics = {k: v * self.dt for k, v in terms.items()}
-        metrics |= {"power_mech": REWARDS["torques"](q), "forward_velocity": q.local_lin_vel[0]}
+        metrics |= {"power_motor": REWARDS["torques"](q), "forward_velocity": q.local_lin_vel[0]}
         return State(obs=obs_lib.flat(info.history), reward=reward, done=done.astype(jnp.float32),
                      metrics=metrics, info=info, pipeline_state=data)
 
     # ----- pieces -------------------------------------------------------------------------------
     def _metric_keys(self) -> list[str]:
-        return list(REWARDS) + ["power_mech", "forward_velocity"]
+        return list(REWARDS) + ["power_motor", "forward_velocity"]
 
     def sample_command(self, rng: jax.Array) -> jax.Array:
         c = self.config

@@ -1,10 +1,13 @@
 """Run output: TensorBoard scalars (tensorboardX), a rich progress bar, and ``logging`` lines.
 
-TensorBoard gets every metric the training step returns, under its own key: ``reward/<name>`` (each
-env metric, per-step mean), ``episode/return`` and ``episode/length`` (episodes that ended in the
-iteration), ``loss/*``, ``policy/*``, ``train/*``, ``eval/*`` and ``perf/*`` (steps/s, iteration
-time, compile time). The x axis is env steps. On resume the writer purges events past the
-checkpoint, so a resumed curve has no duplicate tail.
+TensorBoard gets every metric the training step returns, under a tag that says its unit
+(`tensorboard_tag`): ``reward/<name>`` (each weighted reward term, per-step mean, dimensionless),
+``env/<quantity>_<unit>`` (env metrics that are physical quantities, e.g. ``env/power_motor_W``),
+``episode/return`` and ``episode/length_steps`` (episodes that ended in the iteration), ``loss/*``,
+``policy/*``, ``train/*``, ``eval/*`` and ``perf/*`` (``env_steps_per_s``, ``iteration_s``,
+``compile_s``, ``wall_s``). The x axis is env steps. Metric keys elsewhere (the history, progress
+callbacks) keep their short names. On resume the writer purges events past the checkpoint, so a
+resumed curve has no duplicate tail. docs/training.md lists every tag with its unit.
 """
 
 from __future__ import annotations
@@ -15,6 +18,30 @@ from pathlib import Path
 from typing import Any
 
 log = logging.getLogger(__name__)
+
+# Metric key -> TensorBoard tag, for keys whose tag names a unit. Env metrics that are physical
+# quantities are logged by the step as ``reward/<name>`` (every env metric is); their tags move to
+# ``env/`` with the unit, so they do not read as reward terms. Keys not listed keep their name:
+# reward terms, returns, losses and policy statistics are dimensionless (docs/training.md).
+_TAGS = {
+    "reward/power_motor": "env/power_motor_W",  # Eq. 4: copper loss + back-EMF term of the 12 motors
+    "reward/forward_velocity": "env/forward_velocity_m_per_s",
+    "episode/length": "episode/length_steps",
+    "perf/steps_per_s": "perf/env_steps_per_s",
+}
+
+
+def tensorboard_tag(key: str) -> str:
+    """The TensorBoard tag of a metric key (`_TAGS`; ``eval/`` keys map like their training ones)."""
+    if key in _TAGS:
+        return _TAGS[key]
+    if key.startswith("eval/"):
+        rest = key[len("eval/"):]
+        if rest == "episode_length":
+            return "eval/episode_length_steps"
+        if rest in _TAGS:
+            return "eval/" + _TAGS[rest]
+    return key
 
 
 class RunLogger:
@@ -62,7 +89,7 @@ class RunLogger:
         """Record one iteration's metrics at ``env_steps``."""
         if self._writer is not None:
             for key, value in metrics.items():
-                self._writer.add_scalar(key, value, env_steps)
+                self._writer.add_scalar(tensorboard_tag(key), value, env_steps)
         if self._progress is not None:
             ret = metrics.get("episode/return")
             self._progress.update(self._task, completed=env_steps, sps=metrics.get("perf/steps_per_s", 0.0),

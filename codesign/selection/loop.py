@@ -15,6 +15,7 @@ import logging
 import math
 import re
 import time
+import warnings
 import zlib
 from collections.abc import Callable
 
@@ -129,6 +130,27 @@ class SelectionResult:
     elapsed_s: float
 
 
+OBJECTIVE_NAME = "CoT [J/m]"  # the objective's name in Optuna's dashboard and plots (set_metric_names)
+# Per-trial metrics as separate user attributes (sortable and plottable in the dashboard), besides
+# the nested "eval" record: attribute name -> EvalResult.as_attrs() key.
+METRIC_ATTRS = {"cot": "cot", "cot_mech": "cot_mech", "distance": "distance", "energy": "energy_wh"}
+# A design that failed (fell, NaN) is marked infeasible with Optuna's constraint attribute (old list
+# format, which Optuna and optuna-dashboard read): the dashboard greys it and leaves it out of the
+# best-value line. Its value stays the task's penalty, so TPE ranks it as before: Optuna 5's TPE puts
+# infeasible trials in the "above" group, where the penalty put them too
+# (tests/codesign/test_selection.py measures that the designs asked are the same).
+CONSTRAINTS_ATTR = "constraints"
+
+
+def trial_attrs(result: EvalResult, reason: str) -> dict[str, object]:
+    """The flat user attributes of a told trial: cot, cot_mech, distance, energy (J/m, J/m, m, Wh;
+    None when not finite) and fell (the design fell or went NaN)."""
+    raw = result.as_attrs()
+    attrs: dict[str, object] = {name: raw[key] for name, key in METRIC_ATTRS.items()}
+    attrs["fell"] = bool(reason)
+    return attrs
+
+
 def _study_attrs(task: Task, seed: int, policy: str, sampler: SamplerConfig) -> dict[str, object]:
     return {
         "task": task.name,
@@ -152,6 +174,10 @@ def _open_study(
     )
     if study.directions != [optuna.study.StudyDirection.MINIMIZE]:
         raise StudyMismatchError(f"study {name!r} in {handle.url} is not a single-objective minimisation")
+    if study.metric_names != [OBJECTIVE_NAME]:
+        with warnings.catch_warnings():  # experimental since Optuna 3.2, still in 5.1
+            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+            study.set_metric_names([OBJECTIVE_NAME])
     stored = study.user_attrs
     for key in ("task", "task_digest", "seed", "policy"):
         if key in stored and stored[key] != attrs[key]:
@@ -242,6 +268,10 @@ def _tell_batch(
         try:
             storage.set_trial_user_attr(a.trial_id, "eval", attrs)
             storage.set_trial_user_attr(a.trial_id, "failed", reason or False)
+            for key, val in trial_attrs(result, reason).items():
+                storage.set_trial_user_attr(a.trial_id, key, val)
+            if CONSTRAINTS_ATTR:
+                storage.set_trial_system_attr(a.trial_id, CONSTRAINTS_ATTR, [1.0 if reason else 0.0])
             storage.set_trial_state_values(a.trial_id, TrialState.COMPLETE, [value])
             told += 1
         except optuna.exceptions.UpdateFinishedTrialError:

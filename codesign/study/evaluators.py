@@ -28,7 +28,8 @@ class PaddedEvaluator:
         self.inner, self.batch = inner, int(batch)
 
     def run(self, designs: np.ndarray, seed: int) -> tuple[list[EvalResult], np.ndarray]:
-        """(results, forward velocity (n, T)) of n designs."""
+        """(results, velocities (n, T, 3)) of n designs: body-frame vx, vy [m/s] and yaw rate [rad/s]
+        per control step, the three axes a task commands."""
         designs = np.asarray(designs, dtype=np.float64).reshape(-1, 5)
         n = len(designs)
         results: list[EvalResult] = []
@@ -38,7 +39,9 @@ class PaddedEvaluator:
             k = len(chunk)
             chunk = pad_rows(chunk, self.batch)
             results += list(self.inner(chunk, seed))[:k]
-            vx.append(np.asarray(self.inner.last_episode.forward_velocity)[:k])
+            ep = self.inner.last_episode
+            vx.append(np.stack([np.asarray(ep.forward_velocity), np.asarray(ep.lateral_velocity),
+                                np.asarray(ep.yaw_rate)], axis=-1)[:k])
         return results, np.concatenate(vx, axis=0)
 
     def __call__(self, designs: np.ndarray, seed: int) -> list[EvalResult]:

@@ -190,7 +190,7 @@ def stage_evaluate(ctx: Context, work: Path) -> dict[str, Any]:
     for task in ctx.tasks:
         labels = [lab for lab, _ in spec.designs_to_compare] + [selected_label(task.name)]
         vectors = [list(v) for _, v in spec.designs_to_compare] + [selected[task.name]["best_design"]]
-        results, vx = ctx.evaluator(task).run(np.array(vectors), spec.seed)
+        results, vel = ctx.evaluator(task).run(np.array(vectors), spec.seed)
         by_label = dict(zip(labels, results, strict=True))
         title = f"{task.name}: simulation, seed {spec.seed}, {task.episode_steps} steps"
         table = comparison_table(by_label, baseline=spec.baseline, title=title)
@@ -207,7 +207,8 @@ def stage_evaluate(ctx: Context, work: Path) -> dict[str, Any]:
         state.write_json(work / f"{task.name}.json", data)
         (work / f"{task.name}_comparison.csv").write_text(table.to_csv())
         (work / f"{task.name}_comparison.md").write_text(f"# {table.title}\n\n" + table.to_markdown())
-        np.savez(work / f"{task.name}_tracking.npz", forward_velocity=vx, commands=task.commands(spec.seed),
+        np.savez(work / f"{task.name}_tracking.npz", forward_velocity=vel[..., 0], lateral_velocity=vel[..., 1],
+                 yaw_rate=vel[..., 2], commands=task.commands(spec.seed),
                  labels=np.array(labels), dt=np.array(task.control_dt))
         out[task.name] = {lab: r["cot_change_pct"] for lab, r in zip(labels, rows, strict=True)}
         ctx.say(f"  evaluate {task.name}: " + ", ".join(

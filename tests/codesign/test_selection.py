@@ -695,3 +695,49 @@ def test_the_mjx_evaluator_pads_a_smaller_round_to_the_size_it_compiled():
     assert evaluator.compiled_sizes == [4] and len(part) == 2
     for a, b in zip(full[:2], part):
         assert a.distance > 0.01 and math.isclose(a.cot, b.cot, rel_tol=1e-4) and a.fell == b.fell
+
+
+def _short_feet_fall(designs: np.ndarray, seed: int) -> list[EvalResult]:
+    out = analytic.AnalyticEvaluator("bowl", TASK)(designs, seed)
+    for i, d in enumerate(designs):
+        if d[2] < 1.0:  # λ3 below 1.0: the design fell
+            out[i] = EvalResult(40.0, 1.0, 0.3, 0.01, fell=True)
+    return out
+
+
+def test_dashboard_metric_name_flat_attrs_and_falls_infeasible():
+    storage = optuna.storages.InMemoryStorage()
+    select(_short_feet_fall, TASK, budget=20, storage=storage, seed=3, sampler=SMALL, plan=BatchPlan(10),
+           study_name="d")
+    study = optuna.load_study(study_name="d", storage=storage)
+    assert study.metric_names == ["CoT [J/m]"]
+    fell = [t for t in study.trials if t.user_attrs["fell"]]
+    walked = [t for t in study.trials if not t.user_attrs["fell"]]
+    assert fell and walked
+    for t in walked:
+        assert t.constraints == {"0": 0.0}
+        assert t.user_attrs["cot"] == pytest.approx(t.value)
+        ev = t.user_attrs["eval"]
+        assert (t.user_attrs["cot_mech"], t.user_attrs["distance"], t.user_attrs["energy"]) == (
+            ev["cot_mech"], ev["distance"], ev["energy_wh"])
+        assert t.user_attrs["distance"] > 0
+    for t in fell:
+        assert t.constraints == {"0": 1.0} and t.value == TASK.penalty
+        assert t.user_attrs["cot"] == 40.0 and t.user_attrs["distance"] == 0.3  # what the design did
+
+
+def test_marking_falls_infeasible_leaves_the_designs_tpe_asks_unchanged(monkeypatch):
+    """Optuna 5's TPE reads trial constraints without a constraints_func: measured here, the designs
+    asked with falls marked infeasible are those asked without (falls keep the penalty value)."""
+
+    def asked(attr: str) -> list[tuple[float, ...]]:
+        monkeypatch.setattr(loop, "CONSTRAINTS_ATTR", attr)
+        storage = optuna.storages.InMemoryStorage()
+        select(_short_feet_fall, TASK, budget=40, storage=storage, seed=3, sampler=SMALL,
+               plan=BatchPlan(10), study_name="c")
+        trials = optuna.load_study(study_name="c", storage=storage).trials
+        assert attr == "" or 8 <= sum(t.constraints["0"] > 0 for t in trials) <= 32, sum(t.constraints["0"] > 0 for t in trials)
+        return [tuple(t.params.values()) for t in trials]
+
+    marked, plain = asked("constraints"), asked("")
+    assert len(marked) == 40 and marked == plain

@@ -43,7 +43,7 @@ def test_shapes_and_finite(env, rollout):
     assert s.reward.shape == (N,) and s.done.shape == (N,)
     for st in states:
         assert bool(jnp.all(jnp.isfinite(st.obs))) and bool(jnp.all(jnp.isfinite(st.reward)))
-    assert set(s.metrics) >= {"tracking_lin_vel", "torques", "power_mech", "feet_air_time"}
+    assert set(s.metrics) >= {"tracking_lin_vel", "torques", "power_motor", "feet_air_time"}
     design = s.info.env.design
     assert np.allclose(np.asarray(s.obs[:, :5]), np.asarray(design))  # design observed without noise
 
