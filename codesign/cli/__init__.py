@@ -26,6 +26,7 @@ _COMMAND_MODULES = (
     "codesign.cli.bundle_cmds",
     "codesign.cli.robot_cmds",
     "codesign.cli.study_cmds",
+    "codesign.cli.view_cmds",
 )
 
 

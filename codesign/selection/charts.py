@@ -53,18 +53,19 @@ def _pyplot():
     return plt
 
 
-def _save(fig, path: str | Path) -> Path:
+def _save(fig, path: str | Path, dpi: int = 150) -> Path:
     out = Path(path)
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(out, dpi=150, bbox_inches="tight")
+        fig.savefig(out, dpi=dpi, bbox_inches="tight")
     except OSError as exc:
         raise ReportError(f"cannot write chart {out}: {exc.strerror or exc}") from None
     return out
 
 
 def bar_chart_png(
-    series: Mapping[str, ComparisonTable], path: str | Path, *, metric: str = "cot", title: str = ""
+    series: Mapping[str, ComparisonTable], path: str | Path, *, metric: str = "cot", title: str = "",
+    dpi: int = 150, omit_baseline: bool = False,
 ) -> Path:
     """Grouped bars of the `metric` change (%) against each table's baseline (Fig. 9 right).
 
@@ -73,6 +74,8 @@ def bar_chart_png(
       path: the PNG to write.
       metric: "cot" or "cot_mech".
       title: the figure title.
+      dpi: resolution of the PNG.
+      omit_baseline: leave out the baseline's bars (0 % by definition; the zero line stands for it).
 
     Returns:
       The path written.
@@ -83,9 +86,11 @@ def bar_chart_png(
         raise ReportError(f"metric = {metric!r}; allowed: cot, cot_mech")
     designs: list[str] = []
     for table in series.values():
-        designs += [d for d in table.designs if d not in designs]
+        designs += [d for d in table.designs if d not in designs and not (omit_baseline and d == table.baseline)]
+    if not designs:
+        raise ReportError("bar_chart_png: no design besides the baseline to draw")
     plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(1.6 + 1.4 * len(series) * max(1, len(designs)) / 4, 3.6))
+    fig, ax = plt.subplots(figsize=(max(5.6, 1.6 + 1.4 * len(series) * max(1, len(designs)) / 4), 3.6))
     width = 0.8 / len(designs)
     x = np.arange(len(series))
     colours = design_colours(designs)
@@ -96,7 +101,7 @@ def bar_chart_png(
         )
         ax.bar_label(bars, labels=[("" if math.isnan(v) else f"{v:+.1f}") for v in values], fontsize=7)
     ax.axhline(0.0, color="black", linewidth=0.8)
-    ax.margins(y=0.12)
+    ax.margins(y=0.18)  # room for the bar labels below the title
     ax.set_xticks(x, list(series))
     baseline = next(iter(series.values())).baseline
     ax.set_ylabel(f"{'CoT' if metric == 'cot' else 'CoT_mech'} change vs {baseline} [%]")
@@ -104,7 +109,7 @@ def bar_chart_png(
         title or f"Relative {'CoT' if metric == 'cot' else 'CoT_mech'} change compared to {baseline}"
     )
     ax.legend(fontsize=8)
-    out = _save(fig, path)
+    out = _save(fig, path, dpi)
     plt.close(fig)
     return out
 
@@ -114,7 +119,7 @@ def normalised(design: Design) -> np.ndarray:
     return (design.as_vector() - BOX_LOW) / (BOX_HIGH - BOX_LOW)
 
 
-def radar_chart_png(designs: Mapping[str, Design], path: str | Path, *, title: str = "") -> Path:
+def radar_chart_png(designs: Mapping[str, Design], path: str | Path, *, title: str = "", dpi: int = 150) -> Path:
     """One polygon per design over the five parameters, normalised to their ranges (Fig. 9 left).
 
     Args:
@@ -146,6 +151,6 @@ def radar_chart_png(designs: Mapping[str, Design], path: str | Path, *, title: s
     ax.set_yticks([0.25, 0.5, 0.75, 1.0], ["", "", "", ""])
     ax.set_title(title or "Design parameters (normalised to their ranges)", fontsize=9)
     ax.legend(loc="upper right", bbox_to_anchor=(1.3, 1.1), fontsize=8)
-    out = _save(fig, path)
+    out = _save(fig, path, dpi)
     plt.close(fig)
     return out

@@ -7,8 +7,11 @@ else egl, then osmesa. `render_all` returns which backend worked, or why none di
 says so instead of showing a picture.
 
 A job is JSON: ``{"items": [{"scene": ".../scene.xml", "frames": [[qpos...], ...], "out": "x.png",
-"width": 400, "height": 300}, ...]}``; the frames of one item are tiled left to right into one PNG,
-the free camera following the torso.
+"width": 400, "height": 300, "labels": ["t = 2.0 s", ...], "gif": "x.gif", "gif_frames": [[qpos...],
+...], "gif_fps": 10, "gif_width": 480, "gif_height": 360}, ...]}``; the frames of one item are tiled
+left to right into one PNG, the free camera following the torso, each tile stamped with its label
+(optional); with "gif", the "gif_frames" are also written as an animated GIF (Pillow), one frame
+per 1/gif_fps s.
 """
 
 from __future__ import annotations
@@ -41,31 +44,73 @@ def write_png(path: str | Path, rgb) -> None:
     Path(path).write_bytes(png)
 
 
+def _stamp(rgb, text: str):
+    """The tile with `text` in its top-left corner, white on a dark box (Pillow)."""
+    import numpy as np
+    from PIL import Image, ImageDraw, ImageFont
+
+    im = Image.fromarray(rgb)
+    draw = ImageDraw.Draw(im)
+    size = max(12, im.height // 16)
+    font = ImageFont.load_default(size=size)
+    box = draw.textbbox((0, 0), text, font=font)
+    pad = size // 3
+    draw.rectangle((0, 0, box[2] + 2 * pad, box[3] + 2 * pad), fill=(30, 30, 30))
+    draw.text((pad, pad), text, fill=(255, 255, 255), font=font)
+    return np.asarray(im)
+
+
+def _frames(model, data, renderer, frames) -> list:
+    import mujoco
+    import numpy as np
+
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    cam.distance, cam.azimuth, cam.elevation = 0.95, 135.0, -18.0
+    out = []
+    for qpos in frames:
+        data.qpos[:] = np.asarray(qpos, dtype=np.float64)
+        mujoco.mj_forward(model, data)
+        cam.lookat[:] = [data.qpos[0], data.qpos[1], max(float(data.qpos[2]) - 0.05, 0.05)]
+        renderer.update_scene(data, camera=cam)
+        out.append(renderer.render().copy())
+    return out
+
+
 def _render_job(job: dict) -> None:
     import mujoco
     import numpy as np
 
     for item in job["items"]:
         model = mujoco.MjModel.from_xml_path(item["scene"])
+        model.vis.global_.offwidth = max(model.vis.global_.offwidth, int(item.get("width", 400)),
+                                         int(item.get("gif_width", 0)))
+        model.vis.global_.offheight = max(model.vis.global_.offheight, int(item.get("height", 300)),
+                                          int(item.get("gif_height", 0)))
         data = mujoco.MjData(model)
         w, h = int(item.get("width", 400)), int(item.get("height", 300))
         renderer = mujoco.Renderer(model, h, w)
-        cam = mujoco.MjvCamera()
-        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-        cam.distance, cam.azimuth, cam.elevation = 0.95, 135.0, -18.0
-        tiles = []
-        for qpos in item["frames"]:
-            data.qpos[:] = np.asarray(qpos, dtype=np.float64)
-            mujoco.mj_forward(model, data)
-            cam.lookat[:] = [data.qpos[0], data.qpos[1], max(float(data.qpos[2]) - 0.05, 0.05)]
-            renderer.update_scene(data, camera=cam)
-            tiles.append(renderer.render().copy())
+        tiles = _frames(model, data, renderer, item["frames"])
         renderer.close()
+        labels = item.get("labels") or []
+        tiles = [_stamp(t, labels[i]) if i < len(labels) else t for i, t in enumerate(tiles)]
         gap = np.full((h, 4, 3), 255, dtype=np.uint8)
         strip = tiles[0]
         for t in tiles[1:]:
             strip = np.concatenate([strip, gap, t], axis=1)
         write_png(item["out"], strip)
+        if item.get("gif"):
+            from PIL import Image
+
+            gw, gh = int(item.get("gif_width", w)), int(item.get("gif_height", h))
+            renderer = mujoco.Renderer(model, gh, gw)
+            shots = _frames(model, data, renderer, item["gif_frames"])
+            renderer.close()
+            glabels = item.get("gif_labels") or []
+            shots = [_stamp(t, glabels[i]) if i < len(glabels) else t for i, t in enumerate(shots)]
+            images = [Image.fromarray(t).convert("P", palette=Image.Palette.ADAPTIVE, colors=128) for t in shots]
+            images[0].save(item["gif"], save_all=True, append_images=images[1:], loop=0,
+                           duration=int(round(1000.0 / float(item.get("gif_fps", 10)))), optimize=True)
 
 
 def render_all(job: dict, job_file: Path, timeout_s: float = 300.0) -> tuple[str | None, list[str]]:
@@ -80,13 +125,16 @@ def render_all(job: dict, job_file: Path, timeout_s: float = 300.0) -> tuple[str
             env["PYOPENGL_PLATFORM"] = gl
         for item in job["items"]:
             Path(item["out"]).unlink(missing_ok=True)
+            if item.get("gif"):
+                Path(item["gif"]).unlink(missing_ok=True)
         try:
             proc = subprocess.run([sys.executable, "-m", "codesign.study.render", str(job_file)], env=env,
                                   capture_output=True, text=True, timeout=timeout_s)
         except subprocess.TimeoutExpired:
             errors.append(f"MUJOCO_GL={gl}: no answer within {timeout_s:.0f} s")
             continue
-        if proc.returncode == 0 and all(Path(i["out"]).is_file() for i in job["items"]):
+        if proc.returncode == 0 and all(Path(i["out"]).is_file() and (not i.get("gif") or Path(i["gif"]).is_file())
+                                        for i in job["items"]):
             return gl, errors
         tail = (proc.stderr or proc.stdout).strip().splitlines()
         errors.append(f"MUJOCO_GL={gl}: {tail[-1] if tail else f'exit code {proc.returncode}'}")

@@ -9,10 +9,17 @@ Contents, in order:
   4. per task: the comparison table (Tab. XIV), the Optuna optimisation history, the parameter
      importances (`optuna.importance.get_param_importances`, PED-ANOVA), the forward-velocity
      tracking of every compared design over the evaluation episode;
-  5. per selected design: renders standing (its home keyframe) and walking (the bundle's ONNX
-     policy in the robot runtime on emulated motors, MuJoCo physics of its MJCF), with that run's
-     distance and CoT; or, when no offscreen OpenGL backend works, a note saying why;
-  6. the output files: print files, model folder, bundle.
+  5. the design space: each selected design's parameters against the sampling box, flagging a
+     parameter within 2 % of a bound (the optimum may lie outside the box);
+  6. per selected design: renders standing (its home keyframe) and walking (the bundle's ONNX
+     policy in the robot runtime on emulated motors, MuJoCo physics of its MJCF): a frame strip
+     stamped with times and an animated GIF, with that run's distance and CoT, and a note when the
+     robot did not walk; or, when no offscreen OpenGL backend works, a note saying why;
+  7. provenance: the sha256 of every file the report was built from, against stages.json;
+  8. the output files: print files, model folder, bundle (paths in the study folder, not links).
+
+Every figure is at least 1600 px wide (`DPI`), every axis has its unit, every figure a caption; the
+page links only files inside the report folder and prints no absolute path.
 """
 
 from __future__ import annotations
@@ -27,8 +34,18 @@ from typing import Any
 
 import numpy as np
 
-RENDER_SECONDS = 4.0
-WALK_FRAMES = 4
+RENDER_SECONDS = 8.0  # of the runtime simulation: the stand-up ramp (2 s by default), then walking
+WALK_FRAMES = 5
+GIF_FPS = 10
+DPI = 300  # figures are 5.6 in wide or more: >= 1680 px
+FRAME_SIZE = (640, 480)  # one tile of a render strip, px
+GIF_SIZE = (480, 360)
+BOUND_MARGIN = 0.02  # a parameter within 2 % of its range from a bound is flagged
+STALL_FRACTION = 0.25  # an emulated run covering less of the commanded distance "did not walk"
+
+
+def _save(fig, path: Path) -> None:
+    fig.savefig(path, dpi=DPI, bbox_inches="tight")
 
 
 def _pyplot():
@@ -93,12 +110,12 @@ def history_png(summary: dict, path: Path) -> tuple[tuple[float, float], tuple[f
     zoom.set_ylabel("best CoT [J/m]")
     ax.set_title(f"{summary['task']}: optimisation history ({summary['n_complete']} trials)", fontsize=9)
     ax.legend(fontsize=7, loc="upper right")
-    fig.savefig(path, dpi=120, bbox_inches="tight")
+    _save(fig, path)
     plt.close(fig)
     return ax.get_ylim(), zoom.get_ylim()
 
 
-def importance_png(db: Path, study_name: str, path: Path) -> str:
+def importance_png(db: Path, study_name: str, path: Path, title: str = "") -> str:
     """Parameter importances as bars; returns "" or why they could not be computed (no PNG then)."""
     import optuna
 
@@ -119,44 +136,75 @@ def importance_png(db: Path, study_name: str, path: Path) -> str:
         del study
     plt = _pyplot()
     names = [f for f in FIELDS if f in imp][::-1]
-    fig, ax = plt.subplots(figsize=(5.0, 2.6))
+    title = title or study_name
+    fig, ax = plt.subplots(figsize=(6.0, 2.8))
     ax.barh([SYMBOLS[f] for f in names], [imp[f] for f in names], color="#1a9641")
     for y, f in enumerate(names):
         ax.text(imp[f], y, f" {imp[f]:.2f}", va="center", fontsize=7)
     ax.set_xlim(0, max(1e-9, max(imp.values())) * 1.25)
-    ax.set_xlabel("importance (PED-ANOVA, normalised)")
-    fig.savefig(path, dpi=120, bbox_inches="tight")
+    ax.set_xlabel("importance [-] (PED-ANOVA, sums to 1)")
+    ax.set_ylabel("parameter")
+    ax.set_title(f"{title}: parameter importances for CoT", fontsize=9)
+    _save(fig, path)
     plt.close(fig)
     return ""
 
 
-def tracking_png(npz: Path, path: Path, title: str) -> None:
-    """Forward velocity of each design over the evaluation episode, with the command."""
+AXES = (("forward_velocity", 0, "vx [m/s]"), ("lateral_velocity", 1, "vy [m/s]"), ("yaw_rate", 2, "yaw rate [rad/s]"))
+SMOOTH_S = 1.0  # moving-average window of the tracking traces
+
+
+def smooth(x: np.ndarray, n: int) -> np.ndarray:
+    """Moving average over `n` samples along the last axis, same length (shorter windows at the ends)."""
+    if n <= 1:
+        return np.asarray(x, dtype=float)
+    kernel = np.ones(n)
+    num = np.apply_along_axis(lambda r: np.convolve(r, kernel, mode="same"), -1, np.asarray(x, dtype=float))
+    den = np.convolve(np.ones(np.shape(x)[-1]), kernel, mode="same")
+    return num / den
+
+
+def commanded_axes(cmd: np.ndarray) -> list[int]:
+    """The command axes a task uses: vx always, vy and yaw when any step commands them."""
+    return [0] + [k for k in (1, 2) if np.any(np.abs(cmd[:, k]) > 1e-9)]
+
+
+def tracking_png(npz: Path, path: Path, title: str) -> list[str]:
+    """Per commanded axis (vx; vy and yaw rate when the task commands them) one panel: each design's
+    velocity over the evaluation episode, a `SMOOTH_S` moving average, and the command. Returns the
+    panels' axis names. Evaluations recorded before the per-axis arrays show vx only."""
     from codesign.selection.charts import design_colours
 
     data = np.load(npz)
-    vx, cmd, dt = data["forward_velocity"], data["commands"], float(data["dt"])
+    cmd, dt = data["commands"], float(data["dt"])
     labels = [str(x) for x in data["labels"]]
-    t = np.arange(vx.shape[1]) * dt
+    axes = [a for a in AXES if a[0] in data.files and a[1] in commanded_axes(cmd)]
+    t = np.arange(data["forward_velocity"].shape[1]) * dt
+    n = max(1, int(round(SMOOTH_S / dt)))
     plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(6.4, 3.2))
+    fig, panels = plt.subplots(len(axes), 1, figsize=(7.0, 1.2 + 1.9 * len(axes)), sharex=True, squeeze=False)
     colours = design_colours(labels)
-    for i, lab in enumerate(labels):
-        ax.plot(t, vx[i], color=colours[lab], linewidth=2.0 if lab.endswith("*") else 1.1, label=lab)
-    ax.plot(t, cmd[: len(t), 0], color="black", linestyle="--", linewidth=1.0, label="command vx")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("forward velocity [m/s]")
-    ax.set_title(title, fontsize=9)
-    ax.legend(fontsize=7, ncol=2)
-    fig.savefig(path, dpi=120, bbox_inches="tight")
+    for ax, (key, k, unit) in zip(panels[:, 0], axes, strict=True):
+        vel = smooth(data[key], n)
+        for i, lab in enumerate(labels):
+            ax.plot(t, vel[i], color=colours[lab], linewidth=1.8 if lab.endswith("*") else 0.9, label=lab,
+                    alpha=0.95 if lab.endswith("*") else 0.8)
+        ax.plot(t, cmd[: len(t), k], color="black", linestyle="--", linewidth=1.0, label="command")
+        ax.set_ylabel(unit)
+    panels[0, 0].set_title(f"{title} ({SMOOTH_S:g} s moving average)", fontsize=9)
+    panels[-1, 0].set_xlabel("time [s]")
+    panels[0, 0].legend(fontsize=7, ncol=3, loc="lower right")
+    _save(fig, path)
     plt.close(fig)
+    return [a[0] for a in axes]
 
 
 # ----- renders: the bundle walking in the robot runtime ---------------------------------------
 
 
 def walk_frames(bundle_dir: Path, commands: np.ndarray, dt: float, seconds: float = RENDER_SECONDS):
-    """(standing qpos, walking qpos frames, SimReport dict or None, error) of the bundle's policy."""
+    """(standing qpos, qpos per physics step, their simulated times [s], SimReport dict or None, error)
+    of the bundle's policy in the robot runtime, commanded the first `seconds` of `commands`."""
     from robot.bundle import load_bundle
     from robot.commands import ScheduleSource
     from robot.mujoco_plant import MujocoPlant
@@ -166,10 +214,12 @@ def walk_frames(bundle_dir: Path, commands: np.ndarray, dt: float, seconds: floa
         def __init__(self, *a, **k):
             super().__init__(*a, **k)
             self.frames = [self.data.qpos.copy()]
+            self.times = [0.0]
 
         def step(self, step_dt: float) -> None:
             super().step(step_dt)
             self.frames.append(self.data.qpos.copy())
+            self.times.append(self.times[-1] + step_dt)
 
     b = load_bundle(bundle_dir)
     m = b.config.model
@@ -183,9 +233,19 @@ def walk_frames(bundle_dir: Path, commands: np.ndarray, dt: float, seconds: floa
         error = ""
     except Exception as exc:  # the run is an illustration: report what stopped it, keep the frames
         report, error = None, f"{type(exc).__name__}: {exc}"
-    frames = plant.frames
-    picks = np.linspace(len(frames) // WALK_FRAMES, len(frames) - 1, WALK_FRAMES).round().astype(int)
-    return standing, [frames[i] for i in picks], report, error
+    return standing, plant.frames, np.asarray(plant.times), report, error
+
+
+def pick_times(times: np.ndarray, start: float, n: int) -> list[int]:
+    """Indices of `n` frames evenly spaced in time from `start` to the last frame."""
+    end = float(times[-1])
+    start = min(max(0.0, start), end)
+    return [int(np.argmin(np.abs(times - x))) for x in np.linspace(start, end, n)]
+
+
+def torso_displacement(frames: list, i: int, j: int) -> float:
+    """Horizontal distance [m] the free joint's position moved from frame i to frame j."""
+    return float(np.hypot(frames[j][0] - frames[i][0], frames[j][1] - frames[i][1]))
 
 
 # ----- the page -----------------------------------------------------------------------------
@@ -200,6 +260,9 @@ img.broken { outline: 3px solid red; }
 .note { background: #fff6d5; border-left: 4px solid #e6c619; padding: 0.5em 1em; }
 .figs { display: flex; flex-wrap: wrap; gap: 1em; align-items: flex-start; }
 .figs > * { min-width: 0; }
+figure { margin: 0.5em 0; max-width: 540px; }
+figure.wide { max-width: 100%; }
+figcaption { font-size: 0.85em; color: #444; }
 code { background: #f4f4f4; padding: 0 0.2em; }
 """
 
@@ -237,6 +300,45 @@ def _img(src: str, alt: str) -> str:
     return f'<img src="{_e(src)}" alt="{_e(alt)}">'
 
 
+def _figure(src: str, alt: str, caption: str, wide: bool = False) -> str:
+    cls = ' class="wide"' if wide else ""
+    return f"<figure{cls}>{_img(src, alt)}<figcaption>{caption}</figcaption></figure>"
+
+
+def _display_path(path: str) -> str:
+    """A path as the report may print it: from `codesign/` on for a packaged policy (of any checkout),
+    else its last two parts (the page never shows the absolute paths of the machine it was made on)."""
+    parts = Path(path).parts
+    for i in range(len(parts) - 1, 0, -1):
+        if parts[i - 1] == "codesign" and parts[i] == "policies":
+            return "/".join(parts[i - 1:])
+    return "/".join(parts[-2:]) if Path(path).is_absolute() else Path(path).as_posix()
+
+
+def selection_wall_s(db: Path) -> float | None:
+    """Seconds from the first trial's start to the last trial's end in an Optuna SQLite file (all
+    sessions of the selection, pauses included), or None when it holds none (read-only)."""
+    import datetime as dt
+    import sqlite3
+
+    try:
+        con = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
+        try:
+            lo, hi = con.execute("SELECT MIN(datetime_start), MAX(datetime_complete) FROM trials "
+                                 "WHERE state = 'COMPLETE'").fetchone()
+        finally:
+            con.close()
+    except sqlite3.Error:
+        return None
+    if not lo or not hi:
+        return None
+    return (dt.datetime.fromisoformat(str(hi)) - dt.datetime.fromisoformat(str(lo))).total_seconds()
+
+
+def _duration(seconds: float) -> str:
+    return f"{seconds:.0f} s" if seconds < 120 else f"{seconds / 60:.0f} min"
+
+
 def _section_study(ctx, selected: dict, policy: dict) -> str:
     spec, record = ctx.spec, ctx.folder.record
     notes = []
@@ -251,16 +353,26 @@ def _section_study(ctx, selected: dict, policy: dict) -> str:
                          "lowest-numbered trial.")
     stages = record.get("stages", {})
     steps = f", {policy['env_steps']:,} env steps" if "env_steps" in policy else ""
+    source = policy["source"] if policy["source"] == "train" else _display_path(policy["source"])
+    times = []
+    for n in stages:
+        if n == "select":
+            walls = {t: selection_wall_s(ctx.root / "select" / sel["storage"]) for t, sel in selected.items()}
+            shown = ", ".join(f"{t} {_duration(w)}" for t, w in walls.items() if w is not None)
+            times.append(f"select {shown or _duration(stages[n]['seconds'])}"
+                         + (" (first trial's start to last trial's end)" if shown else ""))
+        else:
+            times.append(f"{n} {_duration(stages[n]['seconds'])}")
     rows = [
         ["study", spec.name], ["preset", spec.preset],
-        ["policy", f"{policy['source']} (checkpoint sha256 {policy['sha256'][:16]}…{steps})"],
+        ["policy", f"{source} (checkpoint sha256 {policy['sha256'][:16]}…{steps})"],
         ["seed", str(spec.seed)], ["tasks", ", ".join(spec.task_names)],
         ["selection", f"{spec.trials} trials per task, batches of {spec.batch}, "
                       f"{spec.startup_trials} start-up trials"],
         ["episode steps", ", ".join(f"{t.name}: {t.episode_steps}" for t in ctx.tasks)],
         ["package / robot spec", f"dogger-codesign {record.get('package_version')} / "
                                  f"{str(record.get('robot_spec_sha256'))[:16]}…"],
-        ["stage times", ", ".join(f"{n} {stages[n]['seconds']:.0f} s" for n in stages)],
+        ["stage times", ", ".join(times)],
     ]
     return ("<h2>Study</h2>" + _table(["", ""], rows)
             + "".join(f'<p class="note">{n}</p>' for n in notes))
@@ -271,7 +383,7 @@ def _section_designs(ctx, designs: dict, evals: dict, work: Path) -> str:
     from geometry.design import FIELDS, SYMBOLS
 
     base = ctx.spec.baseline
-    radar_chart_png(designs, work / "designs_radar.png")
+    radar_chart_png(designs, work / "designs_radar.png", dpi=DPI * 4 // 3)
     header = (["design"] + [SYMBOLS[f] for f in FIELDS]
               + [f"{t.name} CoT [J/m] (vs {base})" for t in ctx.tasks])
     rows = []
@@ -282,24 +394,34 @@ def _section_designs(ctx, designs: dict, evals: dict, work: Path) -> str:
             cells.append("" if r is None else f"{_fmt(r['cot'])} ({_fmt(r['cot_change_pct'], '{:+.1f}')} %)")
         rows.append(cells)
     return ("<h2>Designs side by side</h2>" + _table(header, rows)
-            + "<p>ø and o in mm; <code>TASK*</code> is the design selected for TASK. Changes are against "
-            f"{_e(base)} under the same seed (common random numbers).</p>"
-            + '<div class="figs">' + _img("designs_radar.png", "design parameters, radar chart") + "</div>")
+            + "<p>λ1–λ3 are scale factors [-], ø and o in mm; <code>TASK*</code> is the design selected for "
+            f"TASK. Changes are against {_e(base)} under the same seed (common random numbers).</p>"
+            + '<div class="figs">' + _figure(
+                "designs_radar.png", "design parameters, radar chart",
+                "Design parameters normalised to their sampling ranges (0 = lower bound, 1 = upper bound; "
+                "the ranges are printed under each parameter).") + "</div>")
 
 
 def _section_cot(ctx, evals: dict, work: Path) -> str:
     from codesign.selection.charts import bar_chart_png
     from codesign.selection.reports import ComparisonTable
+    from robot.energy import P_SYSTEM_W
 
     base = ctx.spec.baseline
     tables = {t.name: ComparisonTable(title=evals[t.name]["title"], baseline=base,
                                       rows=tuple({k: _nan(v) for k, v in r.items()}
                                                  for r in evals[t.name]["rows"]))
               for t in ctx.tasks}
-    bar_chart_png(tables, work / "cot_change.png", metric="cot")
-    bar_chart_png(tables, work / "cot_mech_change.png", metric="cot_mech")
+    bar_chart_png(tables, work / "cot_change.png", metric="cot", dpi=DPI, omit_baseline=True)
+    bar_chart_png(tables, work / "cot_mech_change.png", metric="cot_mech", dpi=DPI, omit_baseline=True)
+    steps = ", ".join(f"{t.name} {t.episode_steps * t.control_dt:g} s" for t in ctx.tasks)
+    caption = (f"Change against {_e(base)} (the zero line) in the evaluation episode of each task ({steps}), "
+               "same seed for every design. CoT = E/Δs with E = E_mech + P_system·T: the electronics' "
+               f"constant {P_SYSTEM_W:g} W is in every design's CoT alike, so E − E_mech = {P_SYSTEM_W:g} W × "
+               "the episode time; CoT_mech counts the motors only (Eq. 4: copper loss and back-EMF term).")
     return (f'<h2>Cost of transport against {_e(base)}</h2><div class="figs">'
-            + _img("cot_change.png", "CoT change per task") + _img("cot_mech_change.png", "CoT_mech change")
+            + _figure("cot_change.png", "CoT change per task", "CoT change. " + caption)
+            + _figure("cot_mech_change.png", "CoT_mech change", "CoT_mech change. " + caption)
             + "</div>")
 
 
@@ -311,35 +433,104 @@ def _section_task(ctx, task, ev: dict, sel: dict, work: Path) -> str:
             for key, label, fmt in METRICS]
     body.append(["failed"] + ["yes" if r["failed"] else "no" for r in ev["rows"]])
     history_png(sel, work / f"history_{name}.png")
-    why = importance_png(root / "select" / sel["storage"], sel["study_name"], work / f"importance_{name}.png")
-    tracking_png(root / "evaluate" / f"{name}_tracking.npz", work / f"tracking_{name}.png",
-                 f"{name}: forward velocity over the evaluation episode (seed {spec.seed})")
-    figs = [_img(f"history_{name}.png", f"{name} optimisation history"),
-            _img(f"importance_{name}.png", f"{name} parameter importances") if not why
-            else f'<p class="note">Parameter importances for {_e(name)} not shown: {_e(why)}.</p>']
+    why = importance_png(root / "select" / sel["storage"], sel["study_name"], work / f"importance_{name}.png",
+                         title=name)
+    npz = root / "evaluate" / f"{name}_tracking.npz"
+    figs = [_figure(f"history_{name}.png", f"{name} optimisation history",
+                    f"CoT of every trial (blue) and the best so far (black); designs that fell scored the "
+                    f"penalty {sel['penalty']:g} J/m and are drawn as red crosses at the top edge. Bottom: "
+                    "the best so far from the first tenth of the trials on.")]
+    figs.append(_figure(f"importance_{name}.png", f"{name} parameter importances",
+                        "How much of the CoT's variance over the trials each parameter explains "
+                        "(optuna.importance, PED-ANOVA).") if not why
+                else f'<p class="note">Parameter importances for {_e(name)} not shown: {_e(why)}.</p>')
+    if npz.is_file():
+        shown = tracking_png(npz, work / f"tracking_{name}.png",
+                             f"{name}: velocity tracking over the evaluation episode (seed {spec.seed})")
+        tracking = _figure(f"tracking_{name}.png", f"{name} velocity tracking",
+                           "Body-frame velocity of each design per commanded axis "
+                           f"({', '.join(shown)}), {SMOOTH_S:g} s moving average; dashed: the command. "
+                           "Thick lines: the selected designs.")
+    else:
+        tracking = (f'<p class="note">Velocity tracking for {_e(name)} not shown: '
+                    f"<code>evaluate/{_e(name)}_tracking.npz</code> is not in the study folder.</p>")
     vector = ", ".join(f"{x:g}" for x in sel["best_design"])
     return (f"<h2>Task {_e(name)}</h2><p>{_e(task.description)}</p>"
             f"<p>Selected: <b>{_e(vector)}</b> (trial #{sel['best_trial']}, CoT {sel['best_value']:.2f} "
             f"J/m in selection; {sel['n_failed_designs']} of {sel['n_complete']} trials failed).</p>"
             + _table(["metric"] + [r["design"] for r in ev["rows"]], body)
             + '<div class="figs">' + "".join(figs) + "</div>"
-            + '<div class="figs">' + _img(f"tracking_{name}.png", f"{name} velocity tracking") + "</div>")
+            + '<div class="figs">' + tracking + "</div>")
+
+
+def at_bounds(vector, margin: float = BOUND_MARGIN) -> list[tuple[str, str, float, float]]:
+    """(field, "lower"/"upper", value, bound) for each parameter within `margin` of its range from
+    a bound of the sampling box."""
+    from geometry.design import BOX_HIGH, BOX_LOW, FIELDS
+
+    out = []
+    for f, x, lo, hi in zip(FIELDS, vector, BOX_LOW, BOX_HIGH, strict=True):
+        span = hi - lo
+        if x - lo <= margin * span:
+            out.append((f, "lower", float(x), float(lo)))
+        elif hi - x <= margin * span:
+            out.append((f, "upper", float(x), float(hi)))
+    return out
+
+
+def _section_design_space(ctx, selected: dict) -> str:
+    from geometry.design import BOX_HIGH, BOX_LOW, FIELDS, SYMBOLS
+
+    rows, notes = [], []
+    for name, sel in selected.items():
+        flags = {f: side for f, side, _, _ in at_bounds(sel["best_design"])}
+        rows.append([f"{name}*"] + [f"{x:.3g}" + (f" ({flags[f]} bound)" if f in flags else "")
+                                    for f, x in zip(FIELDS, sel["best_design"], strict=True)])
+        for f, side, x, b in at_bounds(sel["best_design"]):
+            notes.append(f"Task <code>{_e(name)}</code>: {_e(SYMBOLS[f])} = {x:.3g} lies within "
+                         f"{BOUND_MARGIN:.0%} of the range from its {side} bound {b:g}: the optimum may lie "
+                         "outside the sampled design space; widen the box there before reading it as the "
+                         "best design.")
+    box = ["range"] + [f"[{lo:g}, {hi:g}]" for lo, hi in zip(BOX_LOW, BOX_HIGH, strict=True)]
+    return ("<h2>Design space</h2><p>The selected designs against the sampling box (Tab. IX); a parameter "
+            f"within {BOUND_MARGIN:.0%} of its range from a bound is flagged.</p>"
+            + _table(["design"] + [SYMBOLS[f] for f in FIELDS], [box] + rows)
+            + ("".join(f'<p class="note bound">{n}</p>' for n in notes)
+               or "<p>No selected parameter is at a bound.</p>"))
 
 
 def _section_renders(ctx, work: Path) -> tuple[str, dict[str, Any]]:
     from codesign.study.render import render_all
     from codesign.study.runner import selected_label
 
-    items, sims = [], {}
+    items, sims, meta = [], {}, {}
     for t in ctx.tasks:
         scene = str(ctx.root / "export" / t.name / "mjcf" / "scene.xml")
-        standing, walking, sim, err = walk_frames(ctx.root / "bundle" / t.name, t.commands(ctx.spec.seed),
-                                                  t.control_dt)
+        seconds = min(RENDER_SECONDS, t.episode_steps * t.control_dt)
+        cmds = t.commands(ctx.spec.seed)
+        standing, frames, times, sim, err = walk_frames(ctx.root / "bundle" / t.name, cmds, t.control_dt, seconds)
+        from robot.bundle import load_bundle
+
+        ramp = float(load_bundle(ctx.root / "bundle" / t.name).config.stand_up_s)
+        picks = pick_times(times, ramp, WALK_FRAMES)
+        gif = pick_times(times, 0.0, max(2, int(round(float(times[-1]) * GIF_FPS)) + 1))
+        commanded = float(np.sum(np.hypot(cmds[: int(round(seconds / t.control_dt)), 0],
+                                          cmds[: int(round(seconds / t.control_dt)), 1]))
+                          * t.control_dt * max(0.0, 1.0 - ramp / seconds)) if seconds > 0 else 0.0
+        walked = torso_displacement(frames, picks[0], picks[-1])
         sims[t.name] = (sim, err)
-        items.append({"scene": scene, "frames": [standing.tolist()], "width": 400, "height": 300,
-                      "out": str(work / f"render_{t.name}_standing.png")})
-        items.append({"scene": scene, "frames": [f.tolist() for f in walking], "width": 320, "height": 240,
-                      "out": str(work / f"render_{t.name}_walking.png")})
+        meta[t.name] = {"frame_times_s": [round(float(times[i]), 3) for i in picks], "stand_up_s": ramp,
+                        "walked_m": walked, "commanded_m": commanded}
+        items.append({"scene": scene, "frames": [standing.tolist()], "width": FRAME_SIZE[0],
+                      "height": FRAME_SIZE[1], "out": str(work / f"render_{t.name}_standing.png")})
+        items.append({"scene": scene, "frames": [frames[i].tolist() for i in picks],
+                      "labels": [f"t = {times[i]:.1f} s" for i in picks],
+                      "width": FRAME_SIZE[0], "height": FRAME_SIZE[1],
+                      "out": str(work / f"render_{t.name}_walking.png"),
+                      "gif": str(work / f"render_{t.name}_walking.gif"),
+                      "gif_frames": [frames[i].tolist() for i in gif],
+                      "gif_labels": [f"t = {times[i]:.1f} s" for i in gif], "gif_fps": GIF_FPS,
+                      "gif_width": GIF_SIZE[0], "gif_height": GIF_SIZE[1]})
     with tempfile.TemporaryDirectory() as tmp:
         backend, errors = render_all({"items": items}, Path(tmp) / "job.json")
     out = ["<h2>Renders</h2>"]
@@ -350,6 +541,7 @@ def _section_renders(ctx, work: Path) -> tuple[str, dict[str, Any]]:
                    "<code>dogger study resume DIR --redo report</code>.</p>")
     for t in ctx.tasks:
         sim, err = sims[t.name]
+        m = meta[t.name]
         run = ""
         if sim is not None:
             trips = ", ".join(_trip(x) for x in sim["run"].get("trips", [])) or "none"
@@ -359,28 +551,87 @@ def _section_renders(ctx, work: Path) -> tuple[str, dict[str, Any]]:
             run += f" The emulated run stopped: {_e(err)}."
         label = selected_label(t.name)
         seconds = min(RENDER_SECONDS, t.episode_steps * t.control_dt)
-        out.append(f"<h3>{_e(label)}</h3><p>Standing in its home keyframe; walking (the first "
-                   f"{seconds:g} s of the task's commands, frames left to right) under the "
-                   f"bundle's ONNX policy in the robot runtime on emulated motors.{run}</p>")
+        out.append(f"<h3>{_e(label)}</h3><p>Standing in its home keyframe; walking: the first "
+                   f"{seconds:g} s of the task's commands (a {m['stand_up_s']:g} s stand-up ramp first) under "
+                   f"the bundle's ONNX policy in the robot runtime on emulated motors, MuJoCo physics of its "
+                   f"MJCF.{run} The torso moved {m['walked_m']:.2f} m from the first to the last frame of "
+                   f"the strip; the commands after the ramp ask for {m['commanded_m']:.2f} m.</p>")
+        if m["commanded_m"] > 0 and m["walked_m"] < STALL_FRACTION * m["commanded_m"]:
+            out.append(f'<p class="note">{_e(label)} did not walk in the runtime simulation '
+                       f"({m['walked_m']:.2f} m of the {m['commanded_m']:.2f} m commanded): its CoT there "
+                       "says nothing about the design; the MJX evaluation above is the measurement.</p>")
         if backend is not None:
-            out.append("<p>" + _img(f"render_{t.name}_standing.png", f"{label} standing") + "</p><p>"
-                       + _img(f"render_{t.name}_walking.png", f"{label} walking") + "</p>")
+            times = ", ".join(f"{x:.1f}" for x in m["frame_times_s"])
+            out.append(_figure(f"render_{t.name}_standing.png", f"{label} standing",
+                               f"{_e(label)} at its home keyframe.", wide=True)
+                       + _figure(f"render_{t.name}_walking.png", f"{label} walking",
+                                 f"{_e(label)} walking, frames at t = {times} s of simulated time (stamped); "
+                                 f"the camera follows the torso. Animation: "
+                                 f'<a href="render_{t.name}_walking.gif">render_{t.name}_walking.gif</a> '
+                                 f"({GIF_FPS} frames per simulated second).", wide=True))
     info = {"render_backend": backend, "render_errors": errors,
-            "emulated": {k: v[0] for k, v in sims.items()}}
+            "emulated": {k: v[0] for k, v in sims.items()}, "renders": meta}
     return "".join(out), info
+
+
+def provenance(ctx) -> list[dict[str, Any]]:
+    """Every file of the stages the report reads: path relative to the study folder, its sha256 now,
+    and whether it matches stages.json (True, False, or None when its stage does not record it)."""
+    from codesign.study.state import sha256_file
+
+    stages = ctx.folder.record.get("stages", {})
+    rows = []
+    for stage in ("policy", "select", "evaluate", "bundle"):
+        recorded = stages.get(stage, {}).get("files", {})
+        folder = ctx.root / stage
+        if not folder.is_dir():
+            continue
+        for p in sorted(folder.rglob("*")):
+            if not p.is_file() or p.name.endswith(("-wal", "-shm", "-journal")):
+                continue
+            rel = p.relative_to(folder).as_posix()
+            if stage == "bundle" and not rel.endswith(("policy.onnx", "deploy.toml", "manifest.json")):
+                continue
+            sha = sha256_file(p)
+            rows.append({"file": f"{stage}/{rel}", "sha256": sha,
+                         "matches_stages_json": None if rel not in recorded else recorded[rel] == sha})
+    return rows
+
+
+def _section_provenance(rows: list[dict[str, Any]]) -> str:
+    def state(m):
+        return "not recorded" if m is None else ("yes" if m else "NO: changed since its stage ran")
+
+    bad = [r["file"] for r in rows if r["matches_stages_json"] is False]
+    note = (f'<p class="note">{len(bad)} file(s) differ from what <code>stages.json</code> recorded: '
+            f"{_e(', '.join(bad))}.</p>" if bad else "")
+    return ("<h2>Provenance</h2><p>The files this report was built from (paths in the study folder), their "
+            "sha256 when it was built, and whether they match <code>stages.json</code>; also in "
+            '<a href="provenance.json">provenance.json</a>.</p>' + note
+            + _table(["file", "sha256", "matches stages.json"],
+                     [[r["file"], r["sha256"][:16] + "…", state(r["matches_stages_json"])] for r in rows]))
 
 
 def _section_outputs(ctx) -> str:
     rows = [[f"{t.name}*", f"export/{t.name}/print/", f"export/{t.name}/mjcf/scene.xml", f"bundle/{t.name}/"]
             for t in ctx.tasks]
-    return ("<h2>Outputs</h2><p>Relative to the study folder.</p>"
+    return ("<h2>Outputs</h2><p>In the study folder DIR beside this report (paths relative to it; not part "
+            "of the report folder).</p>"
             + _table(["design", "print files", "model", "policy bundle"], rows)
-            + f"<p>Deploy with <code>dogger deploy {_e(ctx.root)}/bundle/TASK --to HOST:/opt/dogger/bundle"
-            "</code>.</p>")
+            + "<p>Try a design with <code>dogger view DIR/export/TASK/mjcf/scene.xml --policy DIR/bundle/TASK"
+              "</code>; deploy with <code>dogger deploy DIR/bundle/TASK --to HOST:/opt/dogger/bundle</code>.</p>")
+
+
+def local_links(page: str) -> list[str]:
+    """Every src and href of the page."""
+    import re
+
+    return re.findall(r'(?:src|href)="([^"]*)"', page)
 
 
 def build_report(ctx, work: Path) -> dict[str, Any]:
-    """Write index.html and its PNGs into `work` (the report stage's folder); returns stage info."""
+    """Write index.html, its figures and provenance.json into `work` (the report stage's folder);
+    returns stage info."""
     from codesign.study.runner import selected_label
     from geometry.design import Design
 
@@ -390,18 +641,26 @@ def build_report(ctx, work: Path) -> dict[str, Any]:
     designs = {lab: Design.from_vector(v) for lab, v in spec.designs_to_compare}
     for t in ctx.tasks:
         designs[selected_label(t.name)] = Design.from_vector(selected[t.name]["best_design"])
+    prov = provenance(ctx)
     renders, info = _section_renders(ctx, work)
     parts = [_section_study(ctx, selected, ctx.policy_info()), _section_designs(ctx, designs, evals, work),
              _section_cot(ctx, evals, work)]
     parts += [_section_task(ctx, t, evals[t.name], selected[t.name], work) for t in ctx.tasks]
-    parts += [renders, _section_outputs(ctx)]
+    parts += [_section_design_space(ctx, selected), renders, _section_provenance(prov), _section_outputs(ctx)]
+    (work / "provenance.json").write_text(json.dumps(prov, indent=1) + "\n")
     title = f"Dogger study {_e(spec.name)}"
     page = (f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8"><title>{title}</title>'
             f"<style>{_CSS}</style></head>\n<body>\n"
             f"<h1>Dogger co-design study <code>{_e(spec.name)}</code></h1>\n"
             + "\n".join(parts) + _CHECK_IMAGES + "\n</body></html>\n")
+    for link in local_links(page):
+        if "://" in link or link.startswith("/") or ".." in link or not (work / link).is_file():
+            raise RuntimeError(f"report: the page links {link!r}, which is not a file of the report folder")
     (work / "index.html").write_text(page)
-    return {**info, "images": sorted(p.name for p in work.glob("*.png"))}
+    return {**info, "images": sorted(p.name for p in work.glob("*.png")),
+            "bounds": {n: [list(b) for b in at_bounds(sel["best_design"])] for n, sel in selected.items()}}
 
 
-__all__ = ["build_report", "history_png", "importance_png", "tracking_png", "walk_frames"]
+__all__ = ["at_bounds", "build_report", "commanded_axes", "history_png", "importance_png", "local_links",
+           "pick_times", "provenance", "selection_wall_s", "smooth", "torso_displacement", "tracking_png",
+           "walk_frames"]
