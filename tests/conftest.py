@@ -33,3 +33,22 @@ def pytest_configure(config) -> None:
 def pytest_unconfigure(config) -> None:
     if _OWN_CACHE:
         shutil.rmtree(_OWN_CACHE, ignore_errors=True)
+
+
+import pytest  # noqa: E402
+
+
+@pytest.fixture(scope="session")
+def packaged_d1n(tmp_path_factory):
+    """d1n's model and a bundle of the packaged universal policy for it, as `dogger view d1n --policy
+    codesign/policies/universal` builds them: (work folder, scene.xml, loaded bundle). Built once for
+    the view and report tests."""
+    pytest.importorskip("mujoco")
+    from pathlib import Path
+
+    from codesign.cli.view_cmds import resolve
+
+    work = tmp_path_factory.mktemp("packaged_d1n")
+    packaged = Path(__file__).resolve().parents[1] / "codesign" / "policies" / "universal"
+    scene, bundle = resolve("d1n", packaged, work)
+    return work, scene, bundle

@@ -211,7 +211,7 @@ def run_offscreen(scene: Path, bundle, *, seconds: float, vx: float = 0.0, sched
         end = plant.data.qpos.copy()
     written = None
     if video is not None:
-        written = _write_video(scene, frames, times, Path(video))
+        written = _write_video(scene, frames, times, Path(video).resolve())
     return ViewResult(seconds=float(times[-1]), start_qpos=start.tolist(), home_qpos=home.tolist(),
                       torso_height_m=float(end[2]), displacement_m=(float(end[0] - start[0]), float(end[1] - start[1])),
                       video=written)
@@ -232,7 +232,7 @@ def _write_video(scene: Path, frames, times, video: Path) -> str:
     if backend is None:
         raise ViewError("no offscreen OpenGL backend of MuJoCo works here (" + "; ".join(errors)
                         + "); install libegl1 or libosmesa6")
-    return str(video)
+    return str(video.name if video.parent == Path.cwd() else video)
 
 
 def run_window(scene: Path, bundle, *, schedule: Optional[str], vx: float, seconds: Optional[float]) -> None:

@@ -120,7 +120,9 @@ def render_all(job: dict, job_file: Path, timeout_s: float = 300.0) -> tuple[str
     tried = [os.environ["MUJOCO_GL"]] if os.environ.get("MUJOCO_GL") else list(BACKENDS)
     errors: list[str] = []
     for gl in tried:
-        env = {**os.environ, "MUJOCO_GL": gl}
+        root = str(Path(__file__).resolve().parents[2])  # the child runs this very package, wherever cwd is
+        env = {**os.environ, "MUJOCO_GL": gl,
+               "PYTHONPATH": os.pathsep.join([root] + [p for p in [os.environ.get("PYTHONPATH")] if p])}
         if gl in ("egl", "osmesa"):
             env["PYOPENGL_PLATFORM"] = gl
         for item in job["items"]:

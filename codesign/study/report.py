@@ -39,6 +39,7 @@ WALK_FRAMES = 5
 GIF_FPS = 10
 DPI = 300  # figures are 5.6 in wide or more: >= 1680 px
 FRAME_SIZE = (640, 480)  # one tile of a render strip, px
+STILL_SIZE = (1600, 1200)  # the standing render, px
 GIF_SIZE = (480, 360)
 BOUND_MARGIN = 0.02  # a parameter within 2 % of its range from a bound is flagged
 STALL_FRACTION = 0.25  # an emulated run covering less of the commanded distance "did not walk"
@@ -511,7 +512,7 @@ def _section_renders(ctx, work: Path) -> tuple[str, dict[str, Any]]:
         standing, frames, times, sim, err = walk_frames(ctx.root / "bundle" / t.name, cmds, t.control_dt, seconds)
         from robot.bundle import load_bundle
 
-        ramp = float(load_bundle(ctx.root / "bundle" / t.name).config.stand_up_s)
+        ramp = float(load_bundle(ctx.root / "bundle" / t.name).config.control.stand_up_s)
         picks = pick_times(times, ramp, WALK_FRAMES)
         gif = pick_times(times, 0.0, max(2, int(round(float(times[-1]) * GIF_FPS)) + 1))
         commanded = float(np.sum(np.hypot(cmds[: int(round(seconds / t.control_dt)), 0],
@@ -521,8 +522,8 @@ def _section_renders(ctx, work: Path) -> tuple[str, dict[str, Any]]:
         sims[t.name] = (sim, err)
         meta[t.name] = {"frame_times_s": [round(float(times[i]), 3) for i in picks], "stand_up_s": ramp,
                         "walked_m": walked, "commanded_m": commanded}
-        items.append({"scene": scene, "frames": [standing.tolist()], "width": FRAME_SIZE[0],
-                      "height": FRAME_SIZE[1], "out": str(work / f"render_{t.name}_standing.png")})
+        items.append({"scene": scene, "frames": [standing.tolist()], "width": STILL_SIZE[0],
+                      "height": STILL_SIZE[1], "out": str(work / f"render_{t.name}_standing.png")})
         items.append({"scene": scene, "frames": [frames[i].tolist() for i in picks],
                       "labels": [f"t = {times[i]:.1f} s" for i in picks],
                       "width": FRAME_SIZE[0], "height": FRAME_SIZE[1],
