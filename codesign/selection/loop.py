@@ -144,10 +144,11 @@ CONSTRAINTS_ATTR = "constraints"
 
 def trial_attrs(result: EvalResult, reason: str) -> dict[str, object]:
     """The flat user attributes of a told trial: cot, cot_mech, distance, energy (J/m, J/m, m, Wh;
-    None when not finite) and fell (the design fell or went NaN)."""
+    None when not finite) and fell (1 when the design fell or went NaN, else 0: a number, so the
+    dashboard sorts by it)."""
     raw = result.as_attrs()
     attrs: dict[str, object] = {name: raw[key] for name, key in METRIC_ATTRS.items()}
-    attrs["fell"] = bool(reason)
+    attrs["fell"] = 1 if reason else 0
     return attrs
 
 
