@@ -145,9 +145,13 @@ CONSTRAINTS_ATTR = "constraints"
 def trial_attrs(result: EvalResult, reason: str) -> dict[str, object]:
     """The flat user attributes of a told trial: cot, cot_mech, distance, energy (J/m, J/m, m, Wh;
     None when not finite) and fell (1 when the design fell or went NaN, else 0: a number, so the
-    dashboard sorts by it)."""
+    dashboard sorts by it). cot and cot_mech are None for a design that fell (its measured values
+    stay in the "eval" record): the dashboard's history with y axis `cot` then shows the designs that
+    walked, on their own scale."""
     raw = result.as_attrs()
     attrs: dict[str, object] = {name: raw[key] for name, key in METRIC_ATTRS.items()}
+    if reason:
+        attrs["cot"] = attrs["cot_mech"] = None
     attrs["fell"] = 1 if reason else 0
     return attrs
 

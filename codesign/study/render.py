@@ -113,8 +113,15 @@ def _render_job(job: dict) -> None:
                            duration=int(round(1000.0 / float(item.get("gif_fps", 10)))), optimize=True)
 
 
-def render_all(job: dict, job_file: Path, timeout_s: float = 300.0) -> tuple[str | None, list[str]]:
-    """Render `job` in a child process; (backend that worked or None, one line per failed try)."""
+SECONDS_PER_FRAME = 3.0  # allowance per rendered frame (software OpenGL on a loaded 2-core machine)
+
+
+def render_all(job: dict, job_file: Path, timeout_s: float | None = None) -> tuple[str | None, list[str]]:
+    """Render `job` in a child process; (backend that worked or None, one line per failed try).
+    The default time limit is 120 s plus `SECONDS_PER_FRAME` per frame of the job."""
+    if timeout_s is None:
+        frames = sum(len(i["frames"]) + len(i.get("gif_frames") or []) for i in job["items"])
+        timeout_s = 120.0 + SECONDS_PER_FRAME * frames
     job_file = Path(job_file)
     job_file.write_text(json.dumps(job))
     tried = [os.environ["MUJOCO_GL"]] if os.environ.get("MUJOCO_GL") else list(BACKENDS)

@@ -40,7 +40,7 @@ GIF_FPS = 10
 DPI = 300  # figures are 5.6 in wide or more: >= 1680 px
 FRAME_SIZE = (640, 480)  # one tile of a render strip, px
 STILL_SIZE = (1600, 1200)  # the standing render, px
-GIF_SIZE = (480, 360)
+GIF_SIZE = (400, 300)
 BOUND_MARGIN = 0.02  # a parameter within 2 % of its range from a bound is flagged
 STALL_FRACTION = 0.25  # an emulated run covering less of the commanded distance "did not walk"
 
@@ -242,6 +242,18 @@ def pick_times(times: np.ndarray, start: float, n: int) -> list[int]:
     end = float(times[-1])
     start = min(max(0.0, start), end)
     return [int(np.argmin(np.abs(times - x))) for x in np.linspace(start, end, n)]
+
+
+def commanded_path(cmds: np.ndarray, dt: float, start: float, end: float) -> float:
+    """Distance [m] the commands ask for from `start` to `end` s: ∫ |(vx, vy)| dt."""
+    a, b = int(round(start / dt)), int(round(end / dt))
+    return float(np.sum(np.hypot(cmds[a:b, 0], cmds[a:b, 1])) * dt)
+
+
+def path_length(frames: list, picks: list[int]) -> float:
+    """Horizontal path [m] of the torso through the frames `picks` (in order)."""
+    xy = np.array([[frames[i][0], frames[i][1]] for i in picks])
+    return float(np.sum(np.hypot(*np.diff(xy, axis=0).T))) if len(xy) > 1 else 0.0
 
 
 def torso_displacement(frames: list, i: int, j: int) -> float:
@@ -515,10 +527,8 @@ def _section_renders(ctx, work: Path) -> tuple[str, dict[str, Any]]:
         ramp = float(load_bundle(ctx.root / "bundle" / t.name).config.control.stand_up_s)
         picks = pick_times(times, ramp, WALK_FRAMES)
         gif = pick_times(times, 0.0, max(2, int(round(float(times[-1]) * GIF_FPS)) + 1))
-        commanded = float(np.sum(np.hypot(cmds[: int(round(seconds / t.control_dt)), 0],
-                                          cmds[: int(round(seconds / t.control_dt)), 1]))
-                          * t.control_dt * max(0.0, 1.0 - ramp / seconds)) if seconds > 0 else 0.0
-        walked = torso_displacement(frames, picks[0], picks[-1])
+        commanded = commanded_path(cmds, t.control_dt, ramp, seconds)
+        walked = path_length(frames, [i for i in gif if times[i] >= ramp - 1e-9] or picks)
         sims[t.name] = (sim, err)
         meta[t.name] = {"frame_times_s": [round(float(times[i]), 3) for i in picks], "stand_up_s": ramp,
                         "walked_m": walked, "commanded_m": commanded}
@@ -555,8 +565,8 @@ def _section_renders(ctx, work: Path) -> tuple[str, dict[str, Any]]:
         out.append(f"<h3>{_e(label)}</h3><p>Standing in its home keyframe; walking: the first "
                    f"{seconds:g} s of the task's commands (a {m['stand_up_s']:g} s stand-up ramp first) under "
                    f"the bundle's ONNX policy in the robot runtime on emulated motors, MuJoCo physics of its "
-                   f"MJCF.{run} The torso moved {m['walked_m']:.2f} m from the first to the last frame of "
-                   f"the strip; the commands after the ramp ask for {m['commanded_m']:.2f} m.</p>")
+                   f"MJCF.{run} After the ramp the torso's path is {m['walked_m']:.2f} m long (sampled every "
+                   f"{1 / GIF_FPS:g} s); the commands ask for {m['commanded_m']:.2f} m.</p>")
         if m["commanded_m"] > 0 and m["walked_m"] < STALL_FRACTION * m["commanded_m"]:
             out.append(f'<p class="note">{_e(label)} did not walk in the runtime simulation '
                        f"({m['walked_m']:.2f} m of the {m['commanded_m']:.2f} m commanded): its CoT there "
@@ -663,5 +673,5 @@ def build_report(ctx, work: Path) -> dict[str, Any]:
 
 
 __all__ = ["at_bounds", "build_report", "commanded_axes", "history_png", "importance_png", "local_links",
-           "pick_times", "provenance", "selection_wall_s", "smooth", "torso_displacement", "tracking_png",
+           "commanded_path", "path_length", "pick_times", "provenance", "selection_wall_s", "smooth", "torso_displacement", "tracking_png",
            "walk_frames"]

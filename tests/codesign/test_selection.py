@@ -723,7 +723,8 @@ def test_dashboard_metric_name_flat_attrs_and_falls_infeasible():
         assert t.user_attrs["distance"] > 0
     for t in fell:
         assert t.constraints == {"0": 1.0} and t.value == TASK.penalty
-        assert t.user_attrs["cot"] == 40.0 and t.user_attrs["distance"] == 0.3  # what the design did
+        assert t.user_attrs["cot"] is None and t.user_attrs["cot_mech"] is None  # off the history's `cot` axis
+        assert t.user_attrs["eval"]["cot"] == 40.0 and t.user_attrs["distance"] == 0.3  # what the design did
 
 
 def test_marking_falls_infeasible_leaves_the_designs_tpe_asks_unchanged(monkeypatch):

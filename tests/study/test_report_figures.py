@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from codesign.study.report import (at_bounds, commanded_axes, local_links, pick_times, smooth,
-                                   torso_displacement, walk_frames)
+from codesign.study.report import (at_bounds, commanded_axes, commanded_path, local_links, path_length,
+                                   pick_times, smooth, torso_displacement, walk_frames)
 from codesign.study.state import sha256_file
 
 pytest.importorskip("matplotlib")
@@ -95,5 +95,38 @@ def test_a_walking_design_is_displaced_by_the_commanded_distance(packaged_d1n):
     picks = pick_times(times, bundle.config.control.stand_up_s, 5)
     assert [round(float(times[i]), 1) for i in picks] == [2.0, 3.0, 4.0, 5.0, 6.0]
     moved = torso_displacement(frames, picks[0], picks[-1])
-    assert 1.2 < moved < 2.4, moved  # 2 m asked
+    asked = commanded_path(cmds, task.control_dt, 2.0, 6.0)
+    assert asked == pytest.approx(2.0)
+    assert 0.6 * asked < moved < 1.2 * asked, moved
+    assert moved <= path_length(frames, picks) < 1.3 * asked
     assert sim["distance_m"] > moved  # the run's path includes the ramp's settling
+
+
+def _scalars(folder: Path) -> dict[str, list[float]]:
+    import struct
+
+    event_pb2 = pytest.importorskip("tensorboardX.proto.event_pb2")
+    out: dict[str, list[float]] = {}
+    for path in folder.rglob("events.out.tfevents.*"):
+        data, offset = path.read_bytes(), 0
+        while offset < len(data):
+            (length,) = struct.unpack_from("<Q", data, offset)
+            event = event_pb2.Event.FromString(data[offset + 12: offset + 12 + length])
+            offset += 12 + length + 4
+            for value in event.summary.value:
+                out.setdefault(value.tag, []).append(value.simple_value)
+    return out
+
+
+def test_the_smoke_preset_writes_tensorboard_tags_that_carry_units(smoke_study):
+    """`dogger train` (here the smoke study's policy stage) logs to DIR/tb for every preset."""
+    from codesign.ppo.logger import tensorboard_tag
+
+    scalars = _scalars(smoke_study["dir"] / "policy" / "tb")
+    assert {"env/power_motor_W", "env/forward_velocity_m_per_s", "episode/length_steps", "perf/env_steps_per_s",
+            "perf/iteration_s", "reward/torques", "eval/episode_length_steps", "eval/env/power_motor_W"} <= set(scalars)
+    assert not any(t in scalars for t in ("reward/power_mech", "reward/power_motor", "perf/steps_per_s"))
+    power = scalars["env/power_motor_W"]
+    assert all(0.0 < p < 12 * 150.0 for p in power)  # 12 motors, watts
+    assert tensorboard_tag("eval/reward/power_motor") == "eval/env/power_motor_W"
+    assert tensorboard_tag("loss/policy") == "loss/policy"
