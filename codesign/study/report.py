@@ -43,6 +43,13 @@ STILL_SIZE = (1600, 1200)  # the standing render, px
 GIF_SIZE = (400, 300)
 BOUND_MARGIN = 0.02  # a parameter within 2 % of its range from a bound is flagged
 STALL_FRACTION = 0.25  # an emulated run covering less of the commanded distance "did not walk"
+EMULATION_ATTEMPTS = 3  # runs of the emulation when one trips on missed CAN replies (wall-clock timeouts)
+
+
+def missed_replies(sim: dict | None) -> bool:
+    """The emulated run tripped on motor replies that came too late (a loaded machine, not the policy)."""
+    return bool(sim) and any(isinstance(x, dict) and x.get("kind") == "missing_feedback"
+                             for x in sim["run"].get("trips", []))
 
 
 def _save(fig, path: Path) -> None:
@@ -521,7 +528,11 @@ def _section_renders(ctx, work: Path) -> tuple[str, dict[str, Any]]:
         scene = str(ctx.root / "export" / t.name / "mjcf" / "scene.xml")
         seconds = min(RENDER_SECONDS, t.episode_steps * t.control_dt)
         cmds = t.commands(ctx.spec.seed)
-        standing, frames, times, sim, err = walk_frames(ctx.root / "bundle" / t.name, cmds, t.control_dt, seconds)
+        for attempt in range(1, EMULATION_ATTEMPTS + 1):
+            standing, frames, times, sim, err = walk_frames(ctx.root / "bundle" / t.name, cmds, t.control_dt,
+                                                            seconds)
+            if not missed_replies(sim):
+                break
         from robot.bundle import load_bundle
 
         ramp = float(load_bundle(ctx.root / "bundle" / t.name).config.control.stand_up_s)
@@ -531,7 +542,7 @@ def _section_renders(ctx, work: Path) -> tuple[str, dict[str, Any]]:
         walked = path_length(frames, [i for i in gif if times[i] >= ramp - 1e-9] or picks)
         sims[t.name] = (sim, err)
         meta[t.name] = {"frame_times_s": [round(float(times[i]), 3) for i in picks], "stand_up_s": ramp,
-                        "walked_m": walked, "commanded_m": commanded}
+                        "walked_m": walked, "commanded_m": commanded, "attempts": attempt}
         items.append({"scene": scene, "frames": [standing.tolist()], "width": STILL_SIZE[0],
                       "height": STILL_SIZE[1], "out": str(work / f"render_{t.name}_standing.png")})
         items.append({"scene": scene, "frames": [frames[i].tolist() for i in picks],
@@ -560,6 +571,9 @@ def _section_renders(ctx, work: Path) -> tuple[str, dict[str, Any]]:
                    f"CoT {_fmt(sim['cot_j_per_m'])} J/m, safety trips: {_e(trips)}.")
         if err:
             run += f" The emulated run stopped: {_e(err)}."
+        if m["attempts"] > 1:
+            run += (f" Run {m['attempts']} of up to {EMULATION_ATTEMPTS}: the earlier ones tripped on CAN replies "
+                    "the emulated motors sent too late (reply timeouts are wall-clock time, a loaded machine).")
         label = selected_label(t.name)
         seconds = min(RENDER_SECONDS, t.episode_steps * t.control_dt)
         out.append(f"<h3>{_e(label)}</h3><p>Standing in its home keyframe; walking: the first "
