@@ -89,17 +89,21 @@ def bar_chart_png(
         designs += [d for d in table.designs if d not in designs and not (omit_baseline and d == table.baseline)]
     if not designs:
         raise ReportError("bar_chart_png: no design besides the baseline to draw")
+    # each group holds the designs its table has (no empty slot for a design of another task)
+    groups = [[d for d in designs if d in table.changes(metric)] for table in series.values()]
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(max(5.6, 1.6 + 1.4 * len(series) * max(1, len(designs)) / 4), 3.6))
-    width = 0.8 / len(designs)
+    width = 0.8 / max(len(g) for g in groups)
     x = np.arange(len(series))
     colours = design_colours(designs)
-    for j, name in enumerate(designs):
-        values = [table.changes(metric).get(name, math.nan) for table in series.values()]
-        bars = ax.bar(
-            x + (j - (len(designs) - 1) / 2) * width, values, width, label=name, color=colours[name]
-        )
-        ax.bar_label(bars, labels=[("" if math.isnan(v) else f"{v:+.1f}") for v in values], fontsize=7)
+    labelled: set[str] = set()
+    for i, (table, group) in enumerate(zip(series.values(), groups, strict=True)):
+        for k, name in enumerate(group):
+            v = table.changes(metric)[name]
+            bars = ax.bar([x[i] + (k - (len(group) - 1) / 2) * width], [v], width, color=colours[name],
+                          label=None if name in labelled else name)
+            labelled.add(name)
+            ax.bar_label(bars, labels=["" if math.isnan(v) else f"{v:+.1f}"], fontsize=7)
     ax.axhline(0.0, color="black", linewidth=0.8)
     ax.margins(y=0.18)  # room for the bar labels below the title
     ax.set_xticks(x, list(series))
