@@ -37,7 +37,7 @@ import numpy as np
 RENDER_SECONDS = 8.0  # of the runtime simulation: the stand-up ramp (2 s by default), then walking
 WALK_FRAMES = 5
 GIF_FPS = 10
-DPI = 300  # figures are 5.6 in wide or more: >= 1680 px
+DPI = 360  # figures are 5.6 in wide or more; cropped to their content they stay >= 1600 px
 FRAME_SIZE = (640, 480)  # one tile of a render strip, px
 STILL_SIZE = (1600, 1200)  # the standing render, px
 GIF_SIZE = (400, 300)
