@@ -197,7 +197,7 @@ def stage_evaluate(ctx: Context, work: Path) -> dict[str, Any]:
         picks = [name] + [t.name for t in ctx.tasks if t.name != name]
         labels = [lab for lab, _ in spec.designs_to_compare] + [selected_label(p) for p in picks]
         vectors = [list(v) for _, v in spec.designs_to_compare] + [selected[p]["best_design"] for p in picks]
-        results, vx = ctx.evaluator(task).run(np.array(vectors), spec.seed)
+        results, vel = ctx.evaluator(task).run(np.array(vectors), spec.seed)
         by_label = dict(zip(labels, results, strict=True))
         on = "" if task is selected_on else f" on {task.name}"
         title = f"{name}: simulation{on}, seed {spec.seed}, {task.episode_steps} steps"
@@ -216,7 +216,8 @@ def stage_evaluate(ctx: Context, work: Path) -> dict[str, Any]:
         state.write_json(work / f"{name}.json", data)
         (work / f"{name}_comparison.csv").write_text(table.to_csv())
         (work / f"{name}_comparison.md").write_text(f"# {table.title}\n\n" + table.to_markdown())
-        np.savez(work / f"{name}_tracking.npz", forward_velocity=vx, commands=task.commands(spec.seed),
+        np.savez(work / f"{name}_tracking.npz", forward_velocity=vel[..., 0], lateral_velocity=vel[..., 1],
+                 yaw_rate=vel[..., 2], commands=task.commands(spec.seed),
                  labels=np.array(labels), dt=np.array(task.control_dt))
         out[name] = {lab: r["cot_change_pct"] for lab, r in zip(labels, rows, strict=True)}
         ctx.say(f"  evaluate {name}{on}: " + ", ".join(
