@@ -5,7 +5,7 @@ command, no domain randomisation, all designs in one MJX batch with common rando
 Passes when every design tracks within 0.1 m/s (mean |vx - 0.5| after the first quarter) and none
 falls. Exit status 0 when it passes, 1 when not.
 
-Run: python bench/walk_check.py RUN_DIR [--random 16] [--seed 0] [--json walk.json]
+Run: python bench/walk_check.py RUN_DIR [--random 16] [--seed 0] [--json walk.json] [--backend warp]
 """
 
 from __future__ import annotations
@@ -38,9 +38,19 @@ def main() -> int:
     parser.add_argument("--random", type=int, default=16)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", help="write the rows here")
+    parser.add_argument("--backend", default="jax", help="physics: jax (MJX) or warp (MuJoCo Warp, NVIDIA GPU)")
     args = parser.parse_args()
+    from codesign.env.backend import BackendError, require
+
+    try:
+        require(args.backend)
+    except BackendError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     tic = time.perf_counter()
-    rows = evaluate_policy(args.policy, designs(args.random, args.seed), speed=SPEED, seconds=SECONDS, seed=args.seed)
+    rows = evaluate_policy(args.policy, designs(args.random, args.seed), speed=SPEED, seconds=SECONDS, seed=args.seed,
+                           backend=args.backend)
+    print(f"backend {args.backend}")
     print(f"{'design':42s} {'vx mean':>8s} {'|vx-0.5|':>9s} {'fell':>5s} {'CoT J/m':>8s}")
     for r in rows:
         ok = r["tracking_error"] <= MAX_ERROR and not r["fell"]

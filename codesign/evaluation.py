@@ -36,11 +36,11 @@ def eval_env(designs: list[Design], config: EnvConfig | None = None) -> Quadrupe
 
 
 def evaluate_policy(policy: Path, designs: list[Design], *, speed: float = 0.5, seconds: float = 20.0,
-                    seed: int = 0) -> list[dict]:
+                    seed: int = 0, backend: str = "jax") -> list[dict]:
     from codesign.ppo.export import load_policy
 
     fn = load_policy(checkpoint_file(policy))
-    env = eval_env(designs)
+    env = eval_env(designs, EnvConfig(backend=backend))
     steps = int(round(seconds / env.dt))
     commands = np.tile([speed, 0.0, 0.0], (steps, 1))
     ep = run_episode(env, fn, commands, seed=seed)

@@ -47,7 +47,9 @@ def run_episode(env: QuadrupedEnv, policy: Callable[[jax.Array], jax.Array], com
     `rows` comes from `env.rows_of(bank)`: new designs of the same count reuse the compiled episode.
     """
     rows = env.row(jnp.arange(env.bank.size)) if rows is None else rows
-    fn = _episode_fn(env, policy, _devices_for(len(rows["bank_index"])))
+    # MJWarp's contact pool is shared by the envs of one call: one device (codesign/env/backend.py)
+    devices = 1 if getattr(env, "backend", "jax") == "warp" else _devices_for(len(rows["bank_index"]))
+    fn = _episode_fn(env, policy, devices)
     out = jax.device_get(fn(rows, jnp.asarray(commands, dtype=jnp.float32), jax.random.PRNGKey(seed)))
     done = np.asarray(out["done"]).T > 0
     power, xy = np.asarray(out["power"]).T, np.transpose(np.asarray(out["xy"]), (1, 0, 2))

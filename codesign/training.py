@@ -30,8 +30,10 @@ def _merge(base: dict, over: dict) -> dict:
     return out
 
 
-def resolve(preset: str, config_file: Path | None = None, overrides: dict[str, Any] | None = None):
-    """(PPOConfig, EnvConfig, merged raw dict) for a preset plus an optional TOML of overrides."""
+def resolve(preset: str, config_file: Path | None = None, overrides: dict[str, Any] | None = None,
+            env_overrides: dict[str, Any] | None = None):
+    """(PPOConfig, EnvConfig, merged raw dict) for a preset plus an optional TOML of overrides
+    (`overrides` for [ppo] keys, `env_overrides` for [env] keys such as `backend`)."""
     p = load_preset(preset)
     raw = _merge({"env": ENV_PRESETS.get(preset, {})}, p.raw)
     if config_file is not None:
@@ -45,6 +47,8 @@ def resolve(preset: str, config_file: Path | None = None, overrides: dict[str, A
         raw = _merge(raw, extra)
     if overrides:
         raw = _merge(raw, {"ppo": overrides})
+    if env_overrides:
+        raw = _merge(raw, {"env": env_overrides})
     return config_from_dict(raw["ppo"]), EnvConfig.from_dict(raw.get("env")), raw
 
 
@@ -56,20 +60,28 @@ def write_config(out: Path, raw: dict) -> None:
 
 
 def run(preset: str, out: Path, *, config_file: Path | None = None, resume: bool = False,
-        overrides: dict[str, Any] | None = None, progress_fn=None, stop_after_s: float | None = None):
+        overrides: dict[str, Any] | None = None, progress_fn=None, stop_after_s: float | None = None,
+        env_overrides: dict[str, Any] | None = None):
+    from codesign.env import backend as backend_lib
     from codesign.env.quadruped import QuadrupedEnv
     from codesign.ppo.checkpoint import list_checkpoints
+    from codesign.ppo.parallel import resolve_num_devices
     from codesign.ppo.trainer import train
 
-    ppo, env_cfg, raw = resolve(preset, config_file, overrides)
+    ppo, env_cfg, raw = resolve(preset, config_file, overrides, env_overrides)
     out = Path(out)
     if resume:
         saved = out / "config.toml"
         if not saved.exists():
             raise ConfigError(f"{out}: nothing to resume (no config.toml); start without --resume")
-        ppo, env_cfg, raw = resolve(preset, saved) if config_file is None else (ppo, env_cfg, raw)
+        ppo, env_cfg, raw = resolve(preset, saved, None, env_overrides) if config_file is None else (ppo, env_cfg, raw)
     elif any(d.is_dir() and list_checkpoints(d) for d in (out, out / "checkpoints")):
         raise ConfigError(f"{out} already holds a run; pass --resume to continue it or choose another --out")
+    backend_lib.require(env_cfg.backend)
+    if env_cfg.backend == "warp" and resolve_num_devices(ppo.num_devices) != 1:
+        raise ConfigError("the warp backend trains on one device (its contact pool is shared by all envs of "
+                          "a call); set [ppo] num_devices = 1")
     write_config(out, raw)
-    env = QuadrupedEnv(env_cfg, seed=ppo.seed)
+    # under "warp" the envs of the training step and of the evaluation share one contact pool size
+    env = QuadrupedEnv(env_cfg, seed=ppo.seed, worlds=max(ppo.num_envs, ppo.num_eval_envs))
     return train(env, ppo, out_dir=out, resume=resume, progress_fn=progress_fn, stop_after_s=stop_after_s)

@@ -15,12 +15,24 @@
 #              paper_study.tgz here; carry runs/paper_study, and runs/.jax_cache while it is small).
 #              STUDY_TASK=task2: that task's selection only, returned as paper_study_task2.tgz (its
 #              Optuna storage) while another machine selects the other task in its own copy
+#   warp_piece N  MuJoCo Warp's warp-lang wheel, piece N of 3 (carry .whl_warp/partN only, made by
+#              bench/gpu/warp_wheels.sh): kept in /tmp/warp_parts/; the last piece joins them, checks
+#              the sha256 and installs warp-lang into /tmp/site_warp                          (~20 s)
+#   warp [PARTS]  the backend measurements, most valuable first, figures printed as each part ends
+#              (carry .whl; needs the pieces installed): PARTS, a comma list, default all of
+#              physics (raw env steps/s at 8192 envs on MJWarp), train (`paper` on MJWarp, 120 s),
+#              jax (raw env steps/s on MJX-JAX, same card), walk (walk check of the shipped policy
+#              on MJWarp); a part that would not fit this call's 570 s is skipped and named  (<= 570 s)
 set -u
-step=${1:?usage: bash bench/gpu/step.sh latency|physics|go1|train|select|study}
+step=${1:?usage: bash bench/gpu/step.sh latency|physics|go1|train|select|study|warp_piece N|warp [PARTS]}
 out=${OUT:-/tmp/out}
 mkdir -p "$out"
+if [ "$step" = warp_piece ]; then   # no wheels needed: this only moves a piece of warp-lang
+  exec bash bench/gpu/warp_piece.sh "${2:-}" "$out"
+fi
 . bench/gpu/setup.sh > "$out/setup.log" 2>&1 || { cat "$out/setup.log"; exit 3; }
 case $step in
+  warp)    bash bench/gpu/warp_measure.sh "${2:-physics,train,jax,walk}" "$out"; exit $? ;;
   latency) timeout 540 python3 bench/episode_latency.py codesign/policies/universal --batches 20,450 --steps 1000 \
              --step unrolled,loop --anchor .anchors/mjx_latency.py > "$out/latency.log" 2>&1 ;;   # flat, flat_ls: +50-80 s each
   physics) VARIANTS=env,env_loop,universal timeout 540 python3 bench/mjx_throughput.py --anchor .anchors/mjx_throughput.py \
@@ -58,7 +70,7 @@ for line in sys.stdin: print(f"{time.monotonic() - t0:7.1f} {line}", end="", flu
            tar czf "$out/paper_study.tgz" --exclude='*.stl' --exclude='*.3mf' --exclude='*.step' runs/paper_study \
              $( [ -d runs/.jax_cache ] && echo runs/.jax_cache )
            (exit $r) ;;
-  *) echo "unknown step $step; allowed: latency, physics, go1, train, select, study"; exit 2 ;;
+  *) echo "unknown step $step; allowed: latency, physics, go1, train, select, study, warp_piece, warp"; exit 2 ;;
 esac
 rc=$?
 grep -v -i -e "warn" -e "failed to import" "$out/$step.log" | tail -25

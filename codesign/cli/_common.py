@@ -52,3 +52,10 @@ def quiet_mjx_import() -> None:
         from mujoco import mjx  # noqa: F401
     finally:
         sys.stdout = saved
+
+
+def require_backend(backend: str) -> None:
+    """Refuse a physics backend that cannot run here (one line: what is missing, how to get it)."""
+    from codesign.env.backend import require
+
+    require(backend)

@@ -70,6 +70,9 @@ def select_command(
         ),
     ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress bar")] = False,
+    backend: Annotated[
+        str, typer.Option("--backend", help="physics of the MJX evaluator: jax (default) or warp (MuJoCo Warp, GPU)")
+    ] = "jax",
 ) -> None:
     """Select the design with the lowest cost of transport for a task (Optuna TPE, Tab. IX).
 
@@ -89,9 +92,15 @@ def select_command(
         from codesign.selection import BatchPlan, SamplerConfig, make_evaluator, open_storage, workers
 
         if Path(policy).is_dir():  # a trained run: the MJX evaluator (imports JAX/MJX only then)
+            from codesign.cli._common import require_backend
             from codesign.selection.mjx_evaluator import install
 
-            install()
+            require_backend(backend)
+            install(backend)
+        elif backend != "jax":
+            from codesign.env.backend import check_name
+
+            check_name(backend)
         evaluator = make_evaluator(policy, loaded)
         handle = open_storage(storage, stale_callback=workers.retry_callback(1))
         plan = BatchPlan(batch_size=batch, startup_batch=startup_batch)

@@ -8,7 +8,7 @@ from typing import Optional
 import typer
 from rich.table import Table
 
-from codesign.cli._common import console, quiet_mjx_import, refusals
+from codesign.cli._common import console, quiet_mjx_import, refusals, require_backend
 
 policy_app = typer.Typer(help="Evaluate trained policies.", no_args_is_help=True)
 
@@ -32,6 +32,8 @@ def train(
     steps: Optional[int] = typer.Option(None, "--steps", help="Override the preset's total env steps."),
     time_limit: Optional[float] = typer.Option(
         None, "--time-limit", help="Seconds of wall time (compilation included); then checkpoint and stop."),
+    backend: Optional[str] = typer.Option(
+        None, "--backend", help="Physics: jax (MJX, default) or warp (MuJoCo Warp, NVIDIA GPU; the warp extra)."),
 ) -> None:
     """Train the universal design-aware policy (PPO on the MJX quadruped)."""
     with refusals():
@@ -40,11 +42,14 @@ def train(
         if time_limit is not None and not time_limit > 0:
             raise ValueError(f"--time-limit = {time_limit} is out of range; allowed: > 0 seconds")
         overrides = {"num_timesteps": steps} if steps is not None else None
-        training.resolve(preset, config, overrides)  # refuse bad input before any import of JAX/MJX
+        env_overrides = {"backend": backend} if backend is not None else None
+        # refuse bad input before any import of JAX/MJX
+        _, env_cfg, _ = training.resolve(preset, config, overrides, env_overrides)
+        require_backend(env_cfg.backend)
         _log_to_console()
         quiet_mjx_import()
         result = training.run(preset, out, config_file=config, resume=resume, overrides=overrides,
-                              stop_after_s=time_limit)
+                              stop_after_s=time_limit, env_overrides=env_overrides)
     console.print(f"trained {result.env_steps:,} env steps in {result.iterations} iterations → {result.checkpoint}")
     if not result.complete:
         console.print(f"stopped at the time limit; continue with: dogger train --preset {preset} --out {out} --resume")
@@ -56,6 +61,7 @@ def evaluate(
     speed: float = typer.Option(0.5, "--speed", help="Forward command, m/s."),
     seconds: float = typer.Option(20.0, "--seconds", help="Episode length, s."),
     seed: int = typer.Option(0, "--seed"),
+    backend: str = typer.Option("jax", "--backend", help="Physics: jax (MJX) or warp (MuJoCo Warp, NVIDIA GPU)."),
 ) -> None:
     """Forward tracking error, falls and reward terms of the policy on each design (no DR)."""
     with refusals():
@@ -66,10 +72,11 @@ def evaluate(
         ds = parse_designs(designs)
         if not 0 < seconds <= 600:
             raise ValueError(f"--seconds = {seconds} is out of range; allowed: 0 to 600")
+        require_backend(backend)
         quiet_mjx_import()
         from codesign.evaluation import evaluate_policy
 
-        rows = evaluate_policy(policy, ds, speed=speed, seconds=seconds, seed=seed)
+        rows = evaluate_policy(policy, ds, speed=speed, seconds=seconds, seed=seed, backend=backend)
     table = Table(title=f"{policy}: {speed} m/s forward for {seconds:g} s")
     for col in ("design", "vx mean", "|vx − cmd|", "fell", "CoT J/m", "P_mech W"):
         table.add_column(col, justify="right")

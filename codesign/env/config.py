@@ -71,6 +71,9 @@ class EnvConfig:
     # A specialised policy (thesis Sec. IV-D2) trains on one design: its five numbers here.
     fixed_design: tuple[float, ...] = ()
     payload_kg: float = 0.0
+    # Physics backend: "jax" (MJX's JAX implementation, the default and the CPU's) or "warp" (MuJoCo
+    # Warp through MJX, for NVIDIA GPUs; needs the `warp` extra). Same model and design fields.
+    backend: str = "jax"
     reward_weights: dict[str, float] = dataclasses.field(default_factory=lambda: dict(REWARD_WEIGHTS))
 
     def __post_init__(self) -> None:
@@ -93,6 +96,8 @@ class EnvConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise EnvConfigError(f"env.{name} = {v!r} must be an integer ≥ 1")
+        if self.backend not in ("jax", "warp"):
+            raise EnvConfigError(f"env.backend = {self.backend!r} is unknown; allowed: jax, warp")
         unknown = sorted(set(self.reward_weights) - set(REWARD_WEIGHTS))
         if unknown:
             raise EnvConfigError(f"env.reward_weights: unknown term(s) {', '.join(unknown)}; "
@@ -124,6 +129,10 @@ class EnvConfig:
                 if not isinstance(value, list) or not all(isinstance(v, (int, float)) for v in value):
                     raise EnvConfigError(f"env.fixed_design must be a list of 5 numbers, got {value!r}")
                 kwargs[key] = tuple(float(v) for v in value)
+            elif key == "backend":
+                if not isinstance(value, str):
+                    raise EnvConfigError(f"env.backend must be a string (jax or warp), got {value!r}")
+                kwargs[key] = value
             elif isinstance(default, tuple):
                 if not isinstance(value, list) or len(value) != len(default):
                     raise EnvConfigError(f"env.{key} must be a list of {len(default)} numbers, got {value!r}")

@@ -21,7 +21,7 @@ from flax import struct
 with contextlib.redirect_stdout(io.StringIO()):  # mjx prints "Failed to import warp" on stdout
     from mujoco import mjx
 
-from codesign.env import physics
+from codesign.env import backend as backend_lib
 from codesign.env.bank import DesignBank, build_bank
 from codesign.env.config import EnvConfig
 from codesign.env.rewards import REWARDS, Quantities
@@ -72,17 +72,25 @@ def stepping_model(m: mujoco.MjModel, config: EnvConfig) -> mujoco.MjModel:
 
 
 class QuadrupedEnv:
-    """`QuadrupedEnv(config, bank=None, seed=0)`; `bank` defaults to a fresh random design bank."""
+    """`QuadrupedEnv(config, bank=None, seed=0, worlds=None)`; `bank` defaults to a fresh random design
+    bank. `config.backend` picks the physics (codesign/env/backend.py); under "warp", `worlds` is the
+    largest number of envs stepped in one vmapped call (default: the bank's size), which sizes the
+    contact pool they share."""
 
-    def __init__(self, config: EnvConfig | None = None, *, bank: DesignBank | None = None, seed: int = 0):
+    def __init__(self, config: EnvConfig | None = None, *, bank: DesignBank | None = None, seed: int = 0,
+                 worlds: int | None = None):
         self.config = config or EnvConfig()
+        self.backend = self.config.backend
         self.bank = bank or build_bank(self.config, seed=seed)
         self.model = nominal_model(self.config.payload_kg)
         m = self.model
-        self._mx = mjx.put_model(stepping_model(m, self.config))
+        stepping = stepping_model(m, self.config)
+        self._mx = backend_lib.put_model(stepping, self.backend)
+        self.worlds = int(worlds or self.bank.size)
+        self._data0 = backend_lib.data_template(stepping, self.backend, self.worlds)  # None for "jax"
+        self._physics_step = backend_lib.step_fn(self.backend)
         self.dt = SUBSTEPS * m.opt.timestep
-        self._fields = {k: jnp.asarray(v, dtype=getattr(self._mx, k).dtype)
-                        for k, v in self.bank.fields.items() if isinstance(getattr(self._mx, k, None), jax.Array)}
+        self._fields = backend_lib.device_fields(self._mx, self.bank.fields, self.backend)
         self._designs = jnp.asarray(self.bank.designs, dtype=jnp.float32)
         self._home = jnp.asarray(self.bank.home_qpos, dtype=jnp.float32)
         self._standing = jnp.asarray(self.bank.standing, dtype=jnp.float32)
@@ -129,7 +137,8 @@ class QuadrupedEnv:
 
     def rows_of(self, bank: DesignBank) -> dict:
         """Bank entries of another bank (same model) as arrays: evaluate new designs without a recompile."""
-        fields = {k: jnp.asarray(v, dtype=getattr(self._mx, k).dtype) for k, v in bank.fields.items() if k in self._fields}
+        fields = backend_lib.device_fields(self._mx, {k: v for k, v in bank.fields.items() if k in self._fields},
+                                           self.backend)
         return {"bank_index": jnp.arange(bank.size), "fields": fields,
                 "design": jnp.asarray(bank.designs, jnp.float32), "home": jnp.asarray(bank.home_qpos, jnp.float32),
                 "standing": jnp.asarray(bank.standing, jnp.float32), "height": jnp.asarray(bank.height, jnp.float32)}
@@ -141,7 +150,7 @@ class QuadrupedEnv:
         model = self._randomise(row["fields"], design, k_dr)
         model["tendon_lengthspring"] = self._spring_lengths(design, k_spring)
         mx = self._mx.tree_replace(model)
-        data = mjx.make_data(mx).replace(qpos=row["home"])
+        data = (mjx.make_data(mx) if self._data0 is None else self._data0).replace(qpos=row["home"])
         data = mjx.forward(mx, data)
         command = self.sample_command(k_cmd)
         standing = row["standing"]
@@ -169,7 +178,8 @@ class QuadrupedEnv:
         mx = self._mx.tree_replace(model)
         data = self._apply_push(data, step, k_push)
         data = data.replace(ctrl=self.motor_controls(data, info, action, model))
-        data = jax.lax.fori_loop(0, SUBSTEPS, lambda _, d: physics.step(mx, d), data, unroll=SUBSTEP_UNROLL)
+        step_fn = self._physics_step
+        data = jax.lax.fori_loop(0, SUBSTEPS, lambda _, d: step_fn(mx, d), data, unroll=SUBSTEP_UNROLL)
 
         q = self._quantities(data, info, action, step)
         done = self._terminated(data, info)

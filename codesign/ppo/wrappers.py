@@ -111,14 +111,29 @@ class EpisodeWrapper(_Wrapper):
         return inner.replace(info=new_info, done=jnp.maximum(env_done, time_up))
 
 
-def _select(done: jax.Array, on_done: Any, otherwise: Any) -> Any:
-    """Leaf-wise ``where(done, on_done, otherwise)``, broadcasting ``done`` over trailing axes."""
+def _merges_itself(x: Any) -> bool:
+    """A pytree node with its own ``where(done, other)`` (``mjx.Data``), merged by it as a whole."""
+    return not isinstance(x, jax.Array) and callable(getattr(x, "where", None))
 
-    def pick(a: jax.Array, b: jax.Array) -> jax.Array:
+
+def _select(done: jax.Array, on_done: Any, otherwise: Any) -> Any:
+    """Leaf-wise ``where(done, on_done, otherwise)``, broadcasting ``done`` over trailing axes.
+
+    For one env (a scalar ``done``, as under the trainer's vmap), a node that merges itself
+    (``mjx.Data``) does: MJX-Warp's Data holds buffers shared by all envs of a call (the contact
+    pool), which a leaf-wise ``where`` would wrongly give an env axis; for MJX-JAX it is the same
+    leaf-wise ``where``.
+    """
+
+    def pick(a: Any, b: Any) -> Any:
+        if _merges_itself(b) and jnp.ndim(done) == 0:
+            return b.where(done, a)
+        if _merges_itself(b):
+            return jax.tree.map(pick, a, b)
         cond = jnp.reshape(done, done.shape + (1,) * (jnp.ndim(b) - done.ndim))
         return jnp.where(cond, a, b)
 
-    return jax.tree.map(pick, on_done, otherwise)
+    return jax.tree.map(pick, on_done, otherwise, is_leaf=_merges_itself)
 
 
 class AutoReset(_Wrapper):

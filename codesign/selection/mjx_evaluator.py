@@ -38,7 +38,7 @@ class MjxEvaluator:
 
     last_episode = None
 
-    def __init__(self, policy: str | Path, task: Task, *, pad: bool | None = None):
+    def __init__(self, policy: str | Path, task: Task, *, pad: bool | None = None, backend: str = "jax"):
         import jax
 
         from codesign.env.config import EnvConfig
@@ -52,7 +52,7 @@ class MjxEvaluator:
             domain_randomisation=False, payload_kg=task.payload_kg, kick_velocity=d.kick_velocity_mps,
             push_interval_steps=d.push_interval_steps,
             observation_noise=0.065 if d.observation_noise else 0.0,
-            spring_offset_noise_mm=1.0 if d.spring_offset_noise else 0.0,
+            spring_offset_noise_mm=1.0 if d.spring_offset_noise else 0.0, backend=backend,
         )
         self._env = None
         self._size = None
@@ -98,11 +98,12 @@ class MjxEvaluator:
                           flags=("fell",) if ep.fell[i] else (), energy_mech_wh=e_mech / WH)
 
 
-def install() -> None:
-    """Register under the directory scheme, so `dogger select --policy RUN_DIR` uses it."""
+def install(backend: str = "jax") -> None:
+    """Register under the directory scheme, so `dogger select --policy RUN_DIR` uses it (physics on
+    `backend`: jax or warp)."""
     from codesign.selection.evaluators import DIRECTORY_SCHEME, register_evaluator
 
-    register_evaluator(DIRECTORY_SCHEME, lambda path, task: MjxEvaluator(path, task))
+    register_evaluator(DIRECTORY_SCHEME, lambda path, task: MjxEvaluator(path, task, backend=backend))
 
 
 __all__ = ["MjxEvaluator", "install"]
