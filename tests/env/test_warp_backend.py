@@ -2,8 +2,9 @@
 
 Opt-in (marker `warp`): needs warp-lang (`pip install 'dogger-codesign[warp]'`) and
 DOGGER_TEST_WARP=1. Cost on this 2-core machine: the first run compiles every MJWarp kernel for
-the CPU (~3 min; cached in ~/.cache/warp, ~20 s after that) plus MJX-JAX's env compile (1-2 min,
-much longer on a loaded machine). Run it as
+the CPU (~3 min; cached in ~/.cache/warp, then ~50 s for the warp half) plus MJX-JAX's compile of the
+env's reset and step, which dominates: 19 min 12 s in all on 2026-12-18 with the cores shared by
+five other engineers' runs (load ~12), 1.7 GB peak memory. Run it as
     DOGGER_TEST_WARP=1 python -m pytest -m warp tests/env/test_warp_backend.py
 """
 
