@@ -28,7 +28,7 @@ step=${1:?usage: bash bench/gpu/step.sh latency|physics|go1|train|select|study|w
 out=${OUT:-/tmp/out}
 mkdir -p "$out"
 if [ "$step" = warp_piece ]; then   # no wheels needed: this only moves a piece of warp-lang
-  exec bash bench/gpu/warp_piece.sh "${2:-}" "$out"
+  bash bench/gpu/warp_piece.sh "${2:-}" 2>&1 | tee "$out/warp_piece_${2:-}.log"; exit "${PIPESTATUS[0]}"
 fi
 . bench/gpu/setup.sh > "$out/setup.log" 2>&1 || { cat "$out/setup.log"; exit 3; }
 case $step in

@@ -5,10 +5,6 @@
 # named, with the call that brings it, and the exit status is non-zero (4).
 set -u
 n=${1:-}
-out=${2:-${OUT:-/tmp/out}}
-log="$out/warp_piece_$n.log"
-mkdir -p "$out"
-exec > >(tee "$log") 2>&1
 if ! [ "$n" -ge 1 ] 2>/dev/null; then
   echo "usage: bash bench/gpu/step.sh warp_piece N (N >= 1, the piece carried in .whl_warp/partN)"; exit 2
 fi
