@@ -3,8 +3,8 @@
 Opt-in (marker `warp`): needs warp-lang (`pip install 'dogger-codesign[warp]'`) and
 DOGGER_TEST_WARP=1. Cost on this 2-core machine: the first run compiles every MJWarp kernel for
 the CPU (~3 min; cached in ~/.cache/warp, then ~50 s for the warp half) plus MJX-JAX's compile of the
-env's reset and step, which dominates: 19 min 12 s in all on 2026-12-18 with the cores shared by
-five other engineers' runs (load ~12), 1.7 GB peak memory. Run it as
+env's reset and step, which dominates: 12 min 31 s and 19 min 12 s in all (two runs on 2026-12-18,
+the cores shared with five other engineers' runs, load 6-12), 1.7 GB peak memory. Run it as
     DOGGER_TEST_WARP=1 python -m pytest -m warp tests/env/test_warp_backend.py
 """
 
