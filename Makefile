@@ -24,7 +24,7 @@ demo: install
 # `make test WORKERS=0` runs in one process.
 WORKERS ?= 2
 test: install
-	$(PY) -m pytest -q $(if $(filter 0,$(WORKERS)),,-n $(WORKERS) --dist loadfile)
+	$(PY) -m pytest -q --durations=15 $(if $(filter 0,$(WORKERS)),,-n $(WORKERS) --dist loadfile)
 
 clean:
 	rm -rf build runs .pytest_cache

@@ -538,7 +538,8 @@ def _section_renders(ctx, work: Path) -> tuple[str, dict[str, Any]]:
         ramp = float(load_bundle(ctx.root / "bundle" / t.name).config.control.stand_up_s)
         picks = pick_times(times, ramp, WALK_FRAMES)
         gif = pick_times(times, 0.0, max(2, int(round(float(times[-1]) * GIF_FPS)) + 1))
-        commanded = commanded_path(cmds, t.control_dt, ramp, seconds)
+        # the runtime plays the schedule from the end of its stand-up ramp (robot.runtime)
+        commanded = commanded_path(cmds, t.control_dt, 0.0, seconds)
         walked = path_length(frames, [i for i in gif if times[i] >= ramp - 1e-9] or picks)
         sims[t.name] = (sim, err)
         meta[t.name] = {"frame_times_s": [round(float(times[i]), 3) for i in picks], "stand_up_s": ramp,

@@ -89,7 +89,8 @@ def test_push_and_spring_noise_schedules(env, single):
 
 
 def test_stepping_model_drops_rows_the_env_never_needs(env):
-    """Sensors off, joint ranges enforced by termination: 40 constraint rows instead of the built 56."""
+    """Sensors off, joint ranges enforced by termination: 40 constraint rows instead of the built 60
+    (16 joint ranges, and the knee flexion stop on each leg's knee rod too)."""
     import mujoco
     from mujoco import mjx
 
@@ -104,7 +105,7 @@ def test_stepping_model_drops_rows_the_env_never_needs(env):
         assert m.opt.disableflags & flags.mjDSBL_SENSOR
         rows[limit_rows] = mjx.make_data(mjx.put_model(m))._impl.efc_J.shape[0]
     n_limited = int(built.jnt_limited.sum())
-    assert n_limited == 16 and rows[True] - rows[False] == n_limited and rows[False] == 40
+    assert n_limited == 20 and rows[True] - rows[False] == n_limited and rows[False] == 40
 
 
 def test_a_joint_past_its_range_ends_the_episode(env, single):

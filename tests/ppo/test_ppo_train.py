@@ -66,8 +66,9 @@ def test_logging_progress_fn_and_history(fast_run):
 
 def test_tensorboard_has_every_metric(fast_run):
     tags, steps = _tensorboard_tags(fast_run["out"] / "tb")
-    assert {"reward/match", "episode/return", "episode/length", "loss/policy", "loss/value", "perf/steps_per_s",
-            "perf/compile_s", "eval/episode_return", "policy/action_std"} <= tags
+    # TensorBoard tags carry their unit (logger.tensorboard_tag); the history keeps the short keys
+    assert {"reward/match", "episode/return", "episode/length_steps", "loss/policy", "loss/value",
+            "perf/env_steps_per_s", "perf/compile_s", "eval/episode_return", "policy/action_std"} <= tags
     assert {0, 128, 768} <= steps
 
 
@@ -92,7 +93,7 @@ def test_run_logger_progress_bar_and_events(tmp_path):
     assert (task.completed, task.total, task.fields["sps"], task.fields["ret"]) == (200, 1000, 60.0, "return 2.5")
     logger.close()
     tags, steps = _tensorboard_tags(tmp_path / "tb")
-    assert tags == {"perf/steps_per_s", "episode/return"} and steps == {100, 200}
+    assert tags == {"perf/env_steps_per_s", "episode/return"} and steps == {100, 200}
 
 
 def test_time_limit_checkpoints_and_resume_finishes(tmp_path):

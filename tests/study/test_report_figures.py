@@ -82,8 +82,9 @@ def test_tracking_panels_follow_the_commanded_axes_and_smooth_over_a_second():
 
 
 def test_a_walking_design_is_displaced_by_the_commanded_distance(packaged_d1n):
-    """The frames the report renders: d1n under the packaged policy in the robot runtime, task 1's
-    first 6 s (0.5 m/s forward), the 2 s stand-up ramp first: 4 s of walking ask for 2 m."""
+    """The frames the report renders: d1n under the packaged policy in the robot runtime: the 2 s
+    stand-up ramp, then task 1's first 6 s (0.5 m/s forward; the schedule starts when the ramp ends):
+    6 s of walking ask for 3 m."""
     from codesign.task import load_task
 
     _, _, bundle = packaged_d1n
@@ -91,12 +92,13 @@ def test_a_walking_design_is_displaced_by_the_commanded_distance(packaged_d1n):
     cmds = task.commands(0)
     assert np.allclose(cmds[:300], [0.5, 0.0, 0.0])
     standing, frames, times, sim, err = walk_frames(Path(bundle.model_path).parents[1], cmds, task.control_dt, 6.0)
-    assert err == "" and times[-1] == pytest.approx(6.0, abs=0.05)
-    picks = pick_times(times, bundle.config.control.stand_up_s, 5)
-    assert [round(float(times[i]), 1) for i in picks] == [2.0, 3.0, 4.0, 5.0, 6.0]
+    ramp = bundle.config.control.stand_up_s
+    assert ramp == 2.0 and err == "" and times[-1] == pytest.approx(ramp + 6.0, abs=0.05)
+    picks = pick_times(times, ramp, 5)
+    assert [round(float(times[i]), 1) for i in picks] == [2.0, 3.5, 5.0, 6.5, 8.0]
     moved = torso_displacement(frames, picks[0], picks[-1])
-    asked = commanded_path(cmds, task.control_dt, 2.0, 6.0)
-    assert asked == pytest.approx(2.0)
+    asked = commanded_path(cmds, task.control_dt, 0.0, 6.0)
+    assert asked == pytest.approx(3.0)
     assert 0.6 * asked < moved < 1.2 * asked, moved
     assert moved <= path_length(frames, picks) < 1.3 * asked
     assert sim["distance_m"] > moved  # the run's path includes the ramp's settling

@@ -164,14 +164,16 @@ def test_padded_evaluator_keeps_one_batch_size():
     class Fake:
         def __call__(self, designs, seed):
             seen.append(len(designs))
-            self.last_episode = SimpleNamespace(forward_velocity=np.tile(designs[:, :1], (1, 3)))
+            v = np.tile(designs[:, :1], (1, 3))
+            self.last_episode = SimpleNamespace(forward_velocity=v, lateral_velocity=-v, yaw_rate=2 * v)
             return [EvalResult(cot=float(d[0]), cot_mech=0.0, distance=1.0, energy_wh=0.0) for d in designs]
 
     ev = PaddedEvaluator(Fake(), 4)
     designs = np.array([[0.7 + 0.05 * i, 1, 1, 0, 0] for i in range(6)])
-    results, vx = ev.run(designs, 0)
+    results, vel = ev.run(designs, 0)
     assert seen == [4, 4]  # 6 designs: a full batch and a padded one
-    assert [r.cot for r in results] == pytest.approx(designs[:, 0]) and vx.shape == (6, 3)
+    assert [r.cot for r in results] == pytest.approx(designs[:, 0]) and vel.shape == (6, 3, 3)
+    np.testing.assert_allclose(vel[:, 0], np.stack([designs[:, 0], -designs[:, 0], 2 * designs[:, 0]], -1))
     assert ev(designs[:1], 0)[0].cot == pytest.approx(0.7) and seen[-1] == 4
 
 
