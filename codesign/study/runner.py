@@ -199,7 +199,7 @@ def stage_evaluate(ctx: Context, work: Path) -> dict[str, Any]:
         vectors = [list(v) for _, v in spec.designs_to_compare] + [selected[p]["best_design"] for p in picks]
         results, vel = ctx.evaluator(task).run(np.array(vectors), spec.seed)
         by_label = dict(zip(labels, results, strict=True))
-        on = "" if task is selected_on else f" on {task.name}"
+        on = "" if task.name == name else f" on {task.name}"
         title = f"{name}: simulation{on}, seed {spec.seed}, {task.episode_steps} steps"
         table = comparison_table(by_label, baseline=spec.baseline, title=title)
         rows = [{k: (finite_or_none(v) if isinstance(v, float) else v) for k, v in r.items()} for r in table.rows]
