@@ -11,7 +11,7 @@ too). The variants should agree in CoT to float noise.
 
 Run: python bench/episode_latency.py RUN_DIR [--task task1] [--batches 20,450] [--steps 1500]
                                      [--anchor .anchors/mjx_latency.py] [--flags 'default;--xla_...']
-                                     [--step unrolled,loop]
+                                     [--step unrolled,loop] [--backend jax,warp]
 """
 
 from __future__ import annotations
@@ -25,7 +25,8 @@ import time
 from pathlib import Path
 
 
-def time_ours(policy: str, task_name: str, batches: list[int], steps: int, step_fn: str) -> None:
+def time_ours(policy: str, task_name: str, batches: list[int], steps: int, step_fn: str,
+              backend: str = "jax") -> None:
     import jax
     import numpy as np
     import step_variants
@@ -38,9 +39,10 @@ def time_ours(policy: str, task_name: str, batches: list[int], steps: int, step_
 
     task = load_task(task_name)
     task_steps = task.episode_steps
-    evaluator = MjxEvaluator(policy, dataclasses.replace(task, episode_steps=min(steps, task_steps)), pad=False)
+    evaluator = MjxEvaluator(policy, dataclasses.replace(task, episode_steps=min(steps, task_steps)), pad=False,
+                             backend=backend)
     rng = np.random.default_rng(0)
-    print("jax", jax.__version__, jax.devices()[0], "step", step_fn, "XLA_FLAGS", repr(os.environ.get("XLA_FLAGS", "")),
+    print("jax", jax.__version__, jax.devices()[0], "backend", backend, "step", step_fn, "XLA_FLAGS", repr(os.environ.get("XLA_FLAGS", "")),
           flush=True)
     for b in batches:
         designs = rng.uniform(BOX_LOW, BOX_HIGH, size=(b, len(BOX_LOW)))
@@ -67,19 +69,30 @@ def main() -> None:
     parser.add_argument("--flags", default="default", help="';'-separated XLA_FLAGS variants, 'default' for none")
     parser.add_argument("--step", default="unrolled", help="the env's physics step: a comma list of "
                         "unrolled (as shipped), loop, flat, flat_ls (bench/step_variants.py)")
+    parser.add_argument("--backend", default="jax", help="physics: a comma list of jax (MJX) and warp (MuJoCo "
+                        "Warp, NVIDIA GPU); each runs in its own subprocess, in that order")
     parser.add_argument("--in-process", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.in_process:
-        time_ours(args.policy, args.task, [int(b) for b in args.batches.split(",")], args.steps, args.step)
+        time_ours(args.policy, args.task, [int(b) for b in args.batches.split(",")], args.steps, args.step,
+                  args.backend)
         return
-    for variant in args.flags.split(";"):
-        for step_fn in args.step.split(","):
-            env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
-            if variant.strip() != "default":
-                env["XLA_FLAGS"] = variant.strip()
-            cmd = [sys.executable, __file__, args.policy, "--task", args.task, "--batches", args.batches,
-                   "--steps", str(args.steps), "--step", step_fn, "--in-process"]
-            subprocess.run(cmd, env=env, check=False)
+    from codesign.env.backend import BackendError, require
+
+    backends = args.backend.split(",")
+    try:
+        for b in backends:
+            require(b)
+    except BackendError as exc:
+        raise SystemExit(f"error: {exc}")
+    for variant, step_fn, backend in ((v, s, b) for v in args.flags.split(";") for s in args.step.split(",")
+                                      for b in backends):
+        env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+        if variant.strip() != "default":
+            env["XLA_FLAGS"] = variant.strip()
+        cmd = [sys.executable, __file__, args.policy, "--task", args.task, "--batches", args.batches,
+               "--steps", str(args.steps), "--step", step_fn, "--backend", backend, "--in-process"]
+        subprocess.run(cmd, env=env, check=False)
     if args.anchor:
         env = {**os.environ, "BATCHES": args.batches, "STEPS": str(args.steps)}
         subprocess.run([sys.executable, str(Path(args.anchor))], env=env, check=False)

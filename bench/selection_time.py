@@ -8,7 +8,7 @@ K TPE rounds and its 1000-trial time is extrapolated from the mean round time (p
 
 Run: python bench/selection_time.py RUN_DIR [--task task1] [--trials 1000] [--large-batch 100]
                                     [--thesis-rounds K] [--modes large,thesis] [--storage sqlite|journal]
-                                    [--step unrolled|loop|flat|flat_ls]
+                                    [--step unrolled|loop|flat|flat_ls] [--backend jax|warp]
 
 The sampler and the storage cost real time (Tab. IX's TPE: multivariate, group, 192 EI candidates,
 constant liar): with an instant objective (RUN_DIR `analytic:bowl`), 1000 trials at batches of 450 take 35 s
@@ -33,12 +33,13 @@ with contextlib.redirect_stdout(io.StringIO()):
     from codesign.task import load_task
 
 def run_mode(policy: str, task_name: str, budget: int, plan: BatchPlan, startup: int,
-             db: Path, storage: str = "sqlite") -> tuple[float, list[tuple[int, float]]]:
+             db: Path, storage: str = "sqlite", backend: str = "jax") -> tuple[float, list[tuple[int, float]]]:
     """(wall seconds, [(complete trials, elapsed s) after each round]) of one study."""
     task = load_task(task_name)
     rounds: list[tuple[int, float]] = []
     tic = time.perf_counter()
-    evaluator = make_evaluator(policy, task) if policy.startswith("analytic:") else MjxEvaluator(policy, task)
+    evaluator = (make_evaluator(policy, task) if policy.startswith("analytic:")
+                 else MjxEvaluator(policy, task, backend=backend))
     url = f"sqlite:///{db}" if storage == "sqlite" else f"journal:///{db.with_suffix('.log')}"
     result = select(evaluator, task, budget=budget, storage=url, plan=plan,
                     sampler=SamplerConfig(n_startup_trials=startup), policy=str(policy),
@@ -63,14 +64,22 @@ def main() -> None:
                         help="the study's storage: a SQLite file (the default of dogger select) or an Optuna "
                              "journal file (on this 2-core CPU: 17 s less for 1000 trials at batches of 450)")
     parser.add_argument("--step", default="unrolled", help="the env's physics-step variant (bench/step_variants.py)")
+    parser.add_argument("--backend", default="jax", help="physics: jax (MJX) or warp (MuJoCo Warp, NVIDIA GPU)")
     args = parser.parse_args()
+    from codesign.env.backend import BackendError, require
+
+    try:
+        require(args.backend)
+    except BackendError as exc:
+        raise SystemExit(f"error: {exc}")
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     import jax
     import step_variants
 
     step_variants.apply(args.step)
 
-    print("device", jax.devices()[0], "task", args.task, "trials", args.trials, "step", args.step, flush=True)
+    print("device", jax.devices()[0], "backend", args.backend, "task", args.task, "trials", args.trials,
+          "step", args.step, flush=True)
     summary = []
     with tempfile.TemporaryDirectory() as tmp:
         modes = [m for mode in args.modes.split(",")
@@ -87,7 +96,7 @@ def main() -> None:
                 raise SystemExit(f"unknown mode {mode!r}; allowed: large, thesis")
             print(f"{mode}: {budget} trials, start-up {args.startup} in one batch, then batches of {plan.batch_size}", flush=True)
             wall, rounds = run_mode(args.policy, args.task, budget, plan, args.startup, Path(tmp) / f"{mode}.db",
-                                    args.storage)
+                                    args.storage, args.backend)
             per_round = [b[1] - a[1] for a, b in zip(rounds[1:], rounds[2:])]  # TPE rounds, after start-up
             first = rounds[1][1] if len(rounds) > 1 else wall  # open + compile + start-up batch
             for (n, t), dt in zip(rounds[2:], per_round):

@@ -55,5 +55,6 @@ def evaluate_policy(policy: Path, designs: list[Design], *, speed: float = 0.5, 
                      "commanded": abs(speed) * steps * env.dt,
                      "energy_mech_j": float(ep.power_mech[i].sum() * ep.dt),
                      "power_mech": float(ep.power_mech[i].mean()),
+                     "loop_gap_mm": float(ep.loop_gap[i] * 1e3),
                      "reward_terms": {k: float(v[i]) for k, v in ep.reward_terms.items()}})
     return rows

@@ -22,6 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from codesign.env.quadruped import QuadrupedEnv
+from mjcf_builder.loops import connect_gaps, connect_ids
 from robot.energy import motor_power
 
 
@@ -36,6 +37,7 @@ class Episode:
     xy: np.ndarray  # (B, T, 2) torso position
     fell: np.ndarray  # (B,) bool: terminated at some step
     nan: np.ndarray  # (B,) bool
+    loop_gap: np.ndarray  # (B,) m: the widest any closed loop opened over the episode (mjcf_builder.loops)
     reward_terms: dict[str, np.ndarray]  # name -> (B,) episode sums
     dt: float
 
@@ -58,6 +60,7 @@ def run_episode(env: QuadrupedEnv, policy: Callable[[jax.Array], jax.Array], com
         forward_velocity=np.asarray(out["vx"]).T, lateral_velocity=np.asarray(out["vy"]).T,
         yaw_rate=np.asarray(out["wz"]).T, power_mech=power, xy=xy, fell=done.any(axis=1), nan=~finite,
         reward_terms={k: np.asarray(v).sum(axis=0) for k, v in out["terms"].items()}, dt=env.dt,
+        loop_gap=np.asarray(out["loop"]).max(axis=0),
     )
 
 
@@ -77,6 +80,8 @@ def _episode_fn(env: QuadrupedEnv, policy: Callable, devices: int = 1) -> Callab
     if key in _CACHE:
         return _CACHE[key]
     reset = jax.vmap(env.reset_from, in_axes=(None, 0))  # the same key for every design: CRN
+    loops = connect_ids(env.model)
+    widest = jax.vmap(lambda eq, xpos, xmat: jnp.max(connect_gaps(jnp, loops, eq, xpos, xmat)))
 
     def one_step(state, command):
         state = state.replace(info=state.info.replace(command=jnp.broadcast_to(command, state.info.command.shape)))
@@ -89,6 +94,7 @@ def _episode_fn(env: QuadrupedEnv, policy: Callable, devices: int = 1) -> Callab
             "power": motor_power(jnp, data.actuator_force, data.qvel[:, env._dadr]),
             "xy": data.qpos[:, :2],
             "done": nxt.done,
+            "loop": widest(nxt.info.model["eq_data"], data.xpos, data.xmat),
             "terms": {k: nxt.metrics[k] for k in env.config.reward_weights},
         }
         return nxt, out

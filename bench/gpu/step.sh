@@ -15,14 +15,13 @@
 #              paper_study.tgz here; carry runs/paper_study, and runs/.jax_cache while it is small).
 #              STUDY_TASK=task2: that task's selection only, returned as paper_study_task2.tgz (its
 #              Optuna storage) while another machine selects the other task in its own copy
-#   warp_piece N  MuJoCo Warp's warp-lang wheel, piece N of 3 (carry .whl_warp/partN only, made by
-#              bench/gpu/warp_wheels.sh): kept in /tmp/warp_parts/; the last piece joins them, checks
-#              the sha256 and installs warp-lang into /tmp/site_warp                          (~20 s)
-#   warp [PARTS]  the backend measurements, most valuable first, figures printed as each part ends
-#              (carry .whl; needs the pieces installed): PARTS, a comma list, default all of
-#              physics (raw env steps/s at 8192 envs on MJWarp), train (`paper` on MJWarp, 120 s),
-#              jax (raw env steps/s on MJX-JAX, same card), walk (walk check of the shipped policy
-#              on MJWarp); a part that would not fit this call's 570 s is skipped and named  (<= 570 s)
+#   warp_piece N  MuJoCo Warp's warp-lang, piece N (carry .whl_warp/partN only, made by
+#              bench/gpu/warp_wheels.sh: 2 pieces with today's checkout): kept in /tmp/warp_parts/;
+#              the last piece joins them, checks the sha256 and unpacks warp-lang into /tmp/site_warp (~20 s)
+#   warp [PARTS]  the backend measurements (bench/gpu/warp_measure.sh), figures printed as each part
+#              ends (needs the pieces unpacked; carry .whl unless an earlier call on this warm machine
+#              installed it): PARTS, a comma list, default physics,jax,agree; also train, trainjax,
+#              latency, select; a part that would not fit this call's 570 s is skipped and named (<= 570 s)
 set -u
 step=${1:?usage: bash bench/gpu/step.sh latency|physics|go1|train|select|study|warp_piece N|warp [PARTS]}
 out=${OUT:-/tmp/out}

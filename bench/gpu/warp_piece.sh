@@ -1,14 +1,14 @@
 # `bash bench/gpu/step.sh warp_piece N`: keep piece N of the warp-lang wheel (carried in
 # .whl_warp/partN/, see bench/gpu/warp_wheels.sh) in /tmp/warp_parts/, which outlives the call on a
-# warm machine; the last piece joins the pieces, checks the wheel's sha256 against the manifest
-# carried with every piece and installs warp-lang into /tmp/site_warp. A missing or damaged piece is
+# warm machine; the last piece joins the pieces, checks the sha256 against the manifest carried
+# with every piece and unpacks warp-lang (its CUDA tree) into /tmp/site_warp. A missing or damaged piece is
 # named, with the call that brings it, and the exit status is non-zero (4).
 set -u
 n=${1:-}
 if ! [ "$n" -ge 1 ] 2>/dev/null; then
   echo "usage: bash bench/gpu/step.sh warp_piece N (N >= 1, the piece carried in .whl_warp/partN)"; exit 2
 fi
-src=.whl_warp/part$n
+src=${WARP_PIECES:-.whl_warp}/part$n
 if [ ! -f "$src/piece" ] || [ ! -f "$src/manifest.txt" ]; then
   echo "piece $n is not in this call: carry $src (made by bench/gpu/warp_wheels.sh)"; exit 4
 fi
@@ -16,10 +16,11 @@ total=$(awk '$1 == "pieces" {print $2}' "$src/manifest.txt")
 wheel=$(awk '$1 == "wheel" {print $2}' "$src/manifest.txt")
 whole=$(awk '$1 == "sha256" {print $2}' "$src/manifest.txt")
 want() { awk -v i="$1" '$1 == "piece" && $2 == i {print $4}' "$src/manifest.txt"; }
-dst=/tmp/warp_parts
+dst=${WARP_PARTS:-/tmp/warp_parts}   # where the pieces wait (a test points it elsewhere)
+site=${WARP_SITE:-/tmp/site_warp}
 mkdir -p "$dst"
 [ -f "$dst/manifest.txt" ] && ! cmp -s "$dst/manifest.txt" "$src/manifest.txt" && {
-  echo "/tmp/warp_parts holds pieces of another wheel split; starting over with this one"; rm -f "$dst"/*; }
+  echo "$dst holds pieces of another split; starting over with this one"; rm -f "$dst"/*; }
 cp "$src/manifest.txt" "$dst/manifest.txt"
 if [ "$(sha256sum "$src/piece" | cut -d' ' -f1)" != "$(want "$n")" ]; then
   echo "piece $n is damaged (sha256 differs from the manifest); split the wheel again"; exit 4
@@ -46,17 +47,19 @@ if [ ${#missing[@]} -gt 0 ]; then
   echo "cannot join: piece(s) ${missing[*]} missing from $dst (a fresh machine loses them): run" \
        "bash bench/gpu/step.sh warp_piece N for each, carrying .whl_warp/partN"; exit 4
 fi
-cat $(for i in $(seq 1 "$total"); do echo "$dst/piece$i"; done) > "/tmp/$wheel"
-if [ "$(sha256sum "/tmp/$wheel" | cut -d' ' -f1)" != "$whole" ]; then
-  echo "the joined wheel's sha256 differs from the manifest's; split again"; rm -f "/tmp/$wheel"; exit 4
+cat $(for i in $(seq 1 "$total"); do echo "$dst/piece$i"; done) > "$dst/$wheel"
+if [ "$(sha256sum "$dst/$wheel" | cut -d' ' -f1)" != "$whole" ]; then
+  echo "the joined file's sha256 differs from the manifest's; split again"; rm -f "$dst/$wheel"; exit 4
 fi
 echo "joined $wheel, sha256 ok"
-python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade --target /tmp/site_warp \
-  "/tmp/$wheel" || { echo "pip could not install /tmp/$wheel"; exit 4; }
-rm -f "/tmp/$wheel"
-PYTHONPATH=/tmp/site_warp python3 -c "
+rm -rf "$site" && mkdir -p "$site"
+tar xJf "$dst/$wheel" -C "$site" || { echo "could not unpack $dst/$wheel"; exit 4; }
+rm -f "$dst/$wheel" "$dst"/piece*
+PYTHONPATH=$site python3 -c "
 import warp as wp
 wp.config.log_level = wp.LOG_WARNING
 wp.init()
-print('warp-lang', wp.__version__, 'installed in /tmp/site_warp; CUDA devices:', wp.get_cuda_device_count())
-" || { echo "warp-lang does not import from /tmp/site_warp"; exit 4; }
+n = wp.get_cuda_device_count()
+print('warp-lang', wp.__version__, 'unpacked in $site; CUDA devices:', n)
+raise SystemExit(0 if n > 0 else 1)
+" || { echo "warp-lang does not import from $site, or sees no CUDA device"; exit 4; }

@@ -84,3 +84,24 @@ def test_warp_state_keeps_one_contact_pool_for_all_envs(both):
     assert data._impl.contact__pos.shape == (contacts * N, 3)  # shared, not given an env axis
     assert data.qpos.shape == (N, env_w.model.nq)
     assert 0 < int(np.asarray(data._impl.nacon).ravel()[0]) <= contacts * N
+
+
+def test_the_agreement_bench_passes_on_a_short_episode(tmp_path):
+    """bench/backend_agreement.py as the GPU runs it, shortened: the four named designs on MJX-JAX
+    then MJWarp (CPU device), task-1 CoT within 2 %, loops under 1 mm (measured 2026-12-18 over 100
+    steps: |dCoT| <= 0.83 %, widest loop 0.79 mm on d2star, Spearman 1.0)."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    out = tmp_path / "agree.json"
+    r = subprocess.run([sys.executable, str(root / "bench/backend_agreement.py"), str(root / "codesign/policies/universal"),
+                        "--random", "0", "--steps", "100", "--walk-seconds", "2", "--json", str(out)],
+                       env={**os.environ, "DOGGER_WARP_CPU": "1"}, capture_output=True, text=True, timeout=1800)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    rows = json.loads(out.read_text())["rows"]
+    assert len(rows) == 4 and all(row["ok"] for row in rows)
+    assert max(abs(row["cot_rel"]) for row in rows) <= 0.02
+    assert all(40 < row["warp"]["task"]["cot"] < 200 for row in rows)

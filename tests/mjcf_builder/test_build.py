@@ -7,6 +7,7 @@ import pytest
 from geometry import Design, default_spec
 from mjcf_builder import names
 from mjcf_builder.build import build, compile_model
+from mjcf_builder.loops import loop_gaps
 from mjcf_builder.params import model_params
 from robot.spring import spring_feedforward, spring_torque
 
@@ -15,16 +16,6 @@ SPEC = default_spec()
 
 def motor_qpos(m, d):
     return np.array([d.qpos[m.jnt_qposadr[m.actuator_trnid[i, 0]]] for i in range(m.nu)])
-
-
-def loop_errors(m, d) -> np.ndarray:
-    out = []
-    for e in range(m.neq):
-        b1, b2 = m.eq_obj1id[e], m.eq_obj2id[e]
-        p1 = d.xpos[b1] + d.xmat[b1].reshape(3, 3) @ m.eq_data[e, 0:3]
-        p2 = d.xpos[b2] + d.xmat[b2].reshape(3, 3) @ m.eq_data[e, 3:6]
-        out.append(np.linalg.norm(p1 - p2))
-    return np.array(out)
 
 
 def stand(design: Design, seconds: float = 4.0):
@@ -42,7 +33,7 @@ def stand(design: Design, seconds: float = 4.0):
         d.ctrl[:] = home + tau / kp
         mujoco.mj_step(m, d)
         if i * m.opt.timestep > 1.0:
-            worst_loop = max(worst_loop, loop_errors(m, d).max())
+            worst_loop = max(worst_loop, loop_gaps(m, d).max())
     return m, d, worst_loop
 
 
@@ -54,7 +45,7 @@ def test_compiles_without_warnings(test_designs):
         mujoco.mj_step(m, d, 10)
         assert all(d.warning[i].number == 0 for i in range(len(d.warning))), design.label()
         assert m.nu == 12 and m.neq == 8 and m.ntendon == 4
-        assert loop_errors(m, d).max() < 1e-3
+        assert loop_gaps(m, d).max() < 1e-3
 
 
 def test_every_design_stands_at_its_height_with_closed_loops(test_designs):

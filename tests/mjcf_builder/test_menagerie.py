@@ -10,8 +10,10 @@ from geometry import Design, default_spec
 from geometry.design import BOX_HIGH, BOX_LOW
 from mjcf_builder import names
 from mjcf_builder.build import FOOT_SINK_MM
+from mjcf_builder.loops import loop_gaps
 from mjcf_builder.params import model_params
 from mjcf_builder.writer import write_model_dir
+
 SPEC = default_spec()
 _rng = np.random.default_rng(20)
 DESIGNS = [Design.named(n) for n in ("d1n", "d2n", "d1star", "d2star")] + [
@@ -23,16 +25,6 @@ LO, HI = SPEC.joint_ranges["knee_flexion"]
 def folders(tmp_path_factory):
     root = tmp_path_factory.mktemp("menagerie")
     return [(d, write_model_dir(d, root / f"m{i}", meshes=False) and root / f"m{i}") for i, d in enumerate(DESIGNS)]
-
-
-def loop_gaps(m, d) -> np.ndarray:
-    out = []
-    for e in range(m.neq):
-        b1, b2 = m.eq_obj1id[e], m.eq_obj2id[e]
-        p1 = d.xpos[b1] + d.xmat[b1].reshape(3, 3) @ m.eq_data[e, 0:3]
-        p2 = d.xpos[b2] + d.xmat[b2].reshape(3, 3) @ m.eq_data[e, 3:6]
-        out.append(np.linalg.norm(p1 - p2))
-    return np.array(out)
 
 
 def foot_bottoms(m, d) -> np.ndarray:

@@ -54,6 +54,8 @@ def test_packaged_policy_walks_the_nominal_and_a_thesis_design(walked):
         assert not r["fell"], r["label"]
         assert r["tracking_error"] < 0.1 and abs(r["vx_mean"] - 0.5) < 0.05, r
         assert 40.0 < r["cot"] < 150.0  # J/m at 6.5 kg and 0.5 m/s: 16.2 W of P_system alone is 32 J/m
+        # the loops hold while it walks (measured 0.44 mm on d1n, 0.81 mm on d2star), and the gap is measured
+        assert 0.01 < r["loop_gap_mm"] < 1.0, r["loop_gap_mm"]
 
 
 def test_the_solver_settings_are_converged_for_a_walking_policy(walked, monkeypatch):
