@@ -67,37 +67,70 @@ def consistency(policy: Path, task: Task, *, seeds: int, budget: int, batch: int
     return consistency_table(entries, ref_label, title=f"{task.name}: {seeds} seeds")
 
 
-def specialise(universal: Path, designs: dict[str, Design], *, preset: str, out: Path, seed: int = 0,
-               steps: int | None = None, episode_steps: int = 1000) -> list[dict]:
+def specialise(universal: Path, designs: dict[str, Design], *, preset: str, out: Path, task: Task, seed: int = 0,
+               steps: int | None = None, stop_after_s: float | None = None, say=print) -> tuple[list[dict], bool]:
     """Tab. XVIII: a specialised policy π_s per design (same hyper-parameters, `[env] fixed_design`)
-    against the universal π_u, each scored by its episode reward on that design (no DR, the same
-    commands and noise for both)."""
+    against the universal π_u, each scored on that design by its episode reward and CoT on `task` (no
+    DR, the same commands and noise for both; `score_specialised`).
+
+    Training resumes where `out/<design>/` stopped; a finished run is marked `out/<design>.done` and not
+    touched again. With `stop_after_s` the call stops after the training iteration that passes it and
+    returns ([], False): the same call continues. Returns (rows, True) once every design is trained."""
+    import time
+
     import tomli_w
 
     from codesign import training
-    from codesign.evaluation import checkpoint_file, eval_env
-    from codesign.ppo.export import load_policy
-    from codesign.rollout import run_episode
 
     out.mkdir(parents=True, exist_ok=True)
-    env = eval_env(list(designs.values()))
-    rng = np.random.default_rng(seed)
-    commands = np.repeat(rng.uniform([-0.6, -0.8, -1.0], [0.6, 0.6, 1.0], size=(episode_steps // 250 + 1, 3)),
-                         250, axis=0)[:episode_steps]
-    scores = {"universal": _episode_reward(run_episode(env, load_policy(checkpoint_file(universal)), commands,
-                                                       seed=seed))}
-    rows = []
-    for i, (label, design) in enumerate(designs.items()):
+    deadline = None if stop_after_s is None else time.monotonic() + stop_after_s
+    runs = {}
+    for label, design in designs.items():
         run_dir = out / label.replace(" ", "_").replace("*", "star")
+        runs[label] = run_dir
+        done = run_dir.with_suffix(".done")
+        if done.exists():
+            continue
+        left = None if deadline is None else deadline - time.monotonic()
+        if left is not None and left <= 0:
+            return [], False
         cfg = run_dir.with_suffix(".toml")
         cfg.write_text(tomli_w.dumps({"env": {"fixed_design": design.as_vector().tolist()}}))
         overrides = {"num_timesteps": steps} if steps else None
         resume = (run_dir / "config.toml").exists()
-        training.run(preset, run_dir, config_file=cfg, resume=resume, overrides=overrides)
-        special = _episode_reward(run_episode(env, load_policy(checkpoint_file(run_dir)), commands, seed=seed))
-        u, s = float(scores["universal"][i]), float(special[i])
-        rows.append({"design": label, "universal_reward": u, "specialised_reward": s,
-                     "change_pct": 100.0 * (u - s) / abs(s) if s else float("nan")})
+        say(f"specialise {label}: {'resuming' if resume else 'training'} π_s ({preset} preset)")
+        result = training.run(preset, run_dir, config_file=cfg, resume=resume, overrides=overrides,
+                              stop_after_s=left)
+        if not result.complete:
+            return [], False
+        done.write_text(f"{result.env_steps}\n")
+    return score_specialised(universal, runs, designs, task=task, seed=seed), True
+
+
+def score_specialised(universal: Path, runs: dict[str, Path], designs: dict[str, Design], *, task: Task,
+                      seed: int = 0) -> list[dict]:
+    """π_u against each design's π_s (`runs[label]`) on each design, both on the same episode of `task`
+    (common random numbers, one compiled episode per policy): its reward (the weighted reward terms
+    summed, Tab. XVIII's score) and its CoT."""
+    from codesign.selection.mjx_evaluator import MjxEvaluator
+
+    def score(policy: Path, rows: np.ndarray):
+        evaluator = MjxEvaluator(policy, task, pad=False)
+        results = evaluator(rows, seed)
+        return _episode_reward(evaluator.last_episode), results
+
+    vectors = np.array([d.as_vector() for d in designs.values()])
+    universal_reward, universal_cot = score(universal, vectors)
+    rows = []
+    for i, (label, design) in enumerate(designs.items()):
+        special_reward, special_cot = score(runs[label], vectors[i:i + 1])
+        u, s = float(universal_reward[i]), float(special_reward[0])
+        cu, cs = universal_cot[i], special_cot[0]
+        rows.append({"design": label, "vector": design.as_vector().tolist(), "universal_reward": u,
+                     "specialised_reward": s, "change_pct": 100.0 * (u - s) / abs(s) if s else float("nan"),
+                     "task": task.name, "universal_cot": float(cu.cot), "specialised_cot": float(cs.cot),
+                     "universal_fell": bool(cu.fell), "specialised_fell": bool(cs.fell),
+                     "cot_change_pct": 100.0 * (cu.cot - cs.cot) / cs.cot if np.isfinite(cs.cot) else float("nan")})
     return rows
 
 

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Annotated, Optional
 
 import typer
 
-from codesign.cli._common import console, err_console, fail, refusals
+from codesign.cli._common import console, err_console, fail, quiet_mjx_import, refusals
 
 if TYPE_CHECKING:  # heavy imports stay inside the command
     from codesign.selection import BatchPlan, SamplerConfig, SelectionResult, StorageHandle
@@ -254,21 +254,34 @@ def _flag_implausible(results: dict, task: "Task", seed: int) -> int:
 
 
 def consistency_cmd(
-    policy: Path = typer.Option(..., "--policy", help="A trained run folder."),
-    task: str = typer.Option(..., "--task", help="task1, task2 or a task TOML."),
-    seeds: int = typer.Option(5, "--seeds", help="Selection runs, one per seed (thesis: 5)."),
-    trials: int = typer.Option(1000, "--trials", help="Trials per run (thesis: 1000)."),
-    batch: int = typer.Option(20, "--batch"),
-    startup_trials: int = typer.Option(100, "--startup-trials"),
-    reference: Optional[str] = typer.Option(None, "--reference", help="Design the changes are measured against."),
-    out: Path = typer.Option(Path("runs/consistency"), "--out", help="Folder for the per-seed studies."),
+    study: Optional[Path] = typer.Option(
+        None, "--study", help="A study folder (dogger study run): repeat each of its tasks' selection with "
+        "--seeds other seeds (its policy, budget and batch), evaluate the picks together and add Tab. XVII "
+        "to its report. Resumable; --time-limit stops between rounds (exit 3)."),
+    policy: Optional[Path] = typer.Option(None, "--policy", help="Without --study: a trained run folder."),
+    task: Optional[str] = typer.Option(None, "--task", help="Without --study: task1, task2 or a task TOML."),
+    seeds: int = typer.Option(5, "--seeds", help="Selection runs besides the study's own (thesis: 5)."),
+    trials: int = typer.Option(1000, "--trials", help="Without --study: trials per run (thesis: 1000)."),
+    batch: int = typer.Option(20, "--batch", help="Without --study: designs per round."),
+    startup_trials: int = typer.Option(100, "--startup-trials", help="Without --study: random start-up trials."),
+    reference: Optional[str] = typer.Option(None, "--reference", help="Without --study: design the changes are "
+                                            "measured against (default: seed 0's pick)."),
+    out: Path = typer.Option(Path("runs/consistency"), "--out", help="Without --study: folder for the per-seed "
+                             "studies."),
+    time_limit: Optional[float] = typer.Option(None, "--time-limit", help="With --study: wall seconds, then stop "
+                                               "at the next selection round, keep the work and exit 3."),
 ) -> None:
     """Consistency of the selection over seeds (thesis Fig. 10, Tab. XVII)."""
+    if study is not None:
+        return _consistency_of_study(study, seeds, time_limit, given=[n for n, v in (
+            ("--policy", policy), ("--task", task), ("--reference", reference)) if v is not None])
     with refusals():
         from codesign.comparisons import consistency
         from codesign.task import load_task
         from geometry import Design
 
+        if policy is None or task is None:
+            raise ValueError("give --study DIR, or --policy RUN_DIR and --task TASK")
         loaded = load_task(task)
         ref = Design.parse(reference) if reference else None
         if not Path(policy).is_dir():
@@ -279,31 +292,116 @@ def consistency_cmd(
     (out / "consistency.md").write_text(table.to_markdown())
 
 
+def _consistency_of_study(root: Path, seeds: int, time_limit: Optional[float], given: list[str]) -> None:
+    from codesign.cli.study_cmds import TIME_LIMIT_EXIT, _say, _time_limit
+
+    with refusals():
+        if given:
+            raise ValueError(f"{', '.join(given)}: not with --study (the study folder fixes them)")
+        _time_limit(time_limit)
+        quiet_mjx_import()
+        from codesign.study import consistency, resume_study
+        from codesign.study.selecting import TimeLimitReached
+
+        say = _say(False)
+        try:
+            tables = consistency.run_consistency(root, seeds=seeds, say=say, time_limit_s=time_limit)
+        except TimeLimitReached as stop:
+            err_console.print(f"stopped at the time limit ({stop}), the finished rounds kept; the same command "
+                              "continues", markup=False, soft_wrap=True)
+            raise typer.Exit(TIME_LIMIT_EXIT) from None
+        resume_study(root, say=say, redo=("report",))
+    for name, data in tables.items():
+        spread = data["change_pct_range"]
+        thesis = data["thesis_change_pct_range"]
+        console.print(f"{name}: the picks of {seeds} other seeds against {data['reference']}: "
+                      + (f"{spread[0]:+.2f} … {spread[1]:+.2f} %" if spread else "none walked")
+                      + (f" (thesis {thesis[0]:+.2f} … {thesis[1]:+.2f} %)" if thesis else "")
+                      + f"; table {root / 'consistency' / (name + '.md')}", soft_wrap=True)
+    console.print(f"report: {root / 'report' / 'index.html'}", soft_wrap=True)
+
+
 def specialise_cmd(
-    policy: Path = typer.Option(..., "--policy", help="The universal policy's run folder."),
-    designs: str = typer.Option("d1n,d2n,d1star,d2star", "--designs"),
-    preset: str = typer.Option("paper", "--preset", help="Hyper-parameters of the specialised runs."),
+    study: Optional[Path] = typer.Option(
+        None, "--study", help="A study folder: train π_s for its compared designs with its preset, score them "
+        "against its universal policy and add Tab. XVIII to its report. Resumable in --time-limit pieces."),
+    policy: Optional[Path] = typer.Option(None, "--policy", help="Without --study: the universal policy's run "
+                                          "folder."),
+    designs: Optional[str] = typer.Option(None, "--designs", help="Designs (default d1n,d2n,d1star,d2star; with "
+                                          "--study: its designs_to_compare)."),
+    preset: str = typer.Option("paper", "--preset", help="Without --study: hyper-parameters of the specialised "
+                               "runs."),
     steps: Optional[int] = typer.Option(None, "--steps", help="Override the preset's env steps."),
-    out: Path = typer.Option(Path("runs/specialised"), "--out"),
-    seed: int = typer.Option(0, "--seed"),
+    out: Path = typer.Option(Path("runs/specialised"), "--out", help="Without --study: the runs' folder."),
+    seed: int = typer.Option(0, "--seed", help="Without --study: the scoring episode's seed."),
+    task: Optional[str] = typer.Option(None, "--task", help="Without --study: the task whose episode scores both "
+                                       "policies (reward and CoT; default task1)."),
+    time_limit: Optional[float] = typer.Option(None, "--time-limit", help="Wall seconds; then checkpoint, exit 3; "
+                                               "the same command continues."),
 ) -> None:
     """Universal vs specialised policies (thesis Fig. 11, Tab. XVIII): trains one policy per design."""
-    with refusals():
-        from rich.table import Table
+    from codesign.cli.study_cmds import TIME_LIMIT_EXIT, _say, _time_limit
 
+    with refusals():
+        _time_limit(time_limit)
+        if seed < 0:
+            raise ValueError(f"--seed = {seed} is out of range; allowed: an integer >= 0")
+        if steps is not None and steps < 1:
+            raise ValueError(f"--steps = {steps} is out of range; allowed: an integer >= 1")
+        if study is not None:
+            given = [n for n, v in (("--policy", policy), ("--task", task)) if v is not None]
+            if given:
+                raise ValueError(f"{', '.join(given)}: not with --study (the study folder fixes them)")
+            return _specialised_of_study(study, designs, steps, time_limit)
         from codesign.comparisons import specialise
+        from codesign.task import load_task
         from codesign.training import resolve
         from geometry import parse_designs
 
-        chosen = {d.label(): d for d in parse_designs(designs)}
+        if policy is None:
+            raise ValueError("give --study DIR, or --policy RUN_DIR")
+        chosen = {d.label(): d for d in parse_designs(designs or "d1n,d2n,d1star,d2star")}
         resolve(preset, None, {"num_timesteps": steps} if steps else None)  # refuse before training
         if not Path(policy).is_dir():
             raise FileNotFoundError(f"--policy {policy}: not a run folder")
-        rows = specialise(policy, chosen, preset=preset, out=out, seed=seed, steps=steps)
-    table = Table(title="π_u vs π_s: episode reward on each design")
-    for col in ("design", "π_u reward", "π_s reward", "π_u vs π_s"):
+        rows, complete = specialise(policy, chosen, preset=preset, out=out, task=load_task(task or "task1"),
+                                    seed=seed, steps=steps, stop_after_s=time_limit, say=_say(False))
+    if not complete:
+        err_console.print("stopped at the time limit, the checkpoint kept; the same command continues",
+                          markup=False, soft_wrap=True)
+        raise typer.Exit(TIME_LIMIT_EXIT)
+    _print_specialised(rows)
+
+
+def _print_specialised(rows: list[dict]) -> None:
+    from rich.table import Table
+
+    table = Table(title=f"π_u vs π_s: episode reward and CoT on {rows[0]['task']}, each design" if rows else "π_u vs π_s")
+    for col in ("design", "π_u reward", "π_s reward", "π_u vs π_s", "CoT π_u J/m", "CoT π_s J/m"):
         table.add_column(col, justify="right")
     for r in rows:
         table.add_row(r["design"], f"{r['universal_reward']:.2f}", f"{r['specialised_reward']:.2f}",
-                      f"{r['change_pct']:+.1f} %")
+                      f"{r['change_pct']:+.1f} %",
+                      *(f"{r[k]:.1f}" if r.get(k) is not None else "—" for k in ("universal_cot", "specialised_cot")))
     console.print(table)
+
+
+def _specialised_of_study(root: Path, designs: Optional[str], steps: Optional[int], time_limit: Optional[float]):
+    from codesign.cli.study_cmds import TIME_LIMIT_EXIT, _say
+
+    quiet_mjx_import()
+    from codesign.study import resume_study, specialised
+    from codesign.study.selecting import TimeLimitReached
+
+    say = _say(False)
+    chosen = [d.strip() for d in designs.split(",")] if designs else None
+    try:
+        data = specialised.run_specialised(root, designs=chosen, steps=steps, say=say, time_limit_s=time_limit)
+    except TimeLimitReached as stop:
+        err_console.print(f"stopped at the time limit ({stop}); the same command continues", markup=False,
+                          soft_wrap=True)
+        raise typer.Exit(TIME_LIMIT_EXIT) from None
+    resume_study(root, say=say, redo=("report",))
+    _print_specialised(data["rows"])
+    console.print(f"table: {root / 'specialised' / 'specialised.md'}; report: {root / 'report' / 'index.html'}",
+                  soft_wrap=True)

@@ -638,6 +638,75 @@ def _section_provenance(rows: list[dict[str, Any]]) -> str:
                      [[r["file"], r["sha256"][:16] + "…", state(r["matches_stages_json"])] for r in rows]))
 
 
+def _section_consistency(ctx, work: Path) -> str:
+    """Tab. XVII and Fig. 10 from DIR/consistency/ (codesign/study/consistency.py), when it has been run."""
+    import shutil
+
+    from codesign.study.consistency import FOLDER
+
+    found = [(t.name, ctx.root / FOLDER / f"{t.name}.json") for t in ctx.tasks]
+    found = [(name, json.loads(path.read_text())) for name, path in found if path.is_file()]
+    if not found:
+        return ('<h2>Consistency over seeds (Tab. XVII, Fig. 10)</h2><p class="note">Not run for this study: '
+                "<code>dogger consistency --study DIR --seeds 5</code> repeats each task's selection with five "
+                "other seeds and adds the table here.</p>")
+    parts = ["<h2>Consistency over seeds (Tab. XVII, Fig. 10)</h2>"]
+    for name, data in found:
+        header = ["design", "seed", "λ1", "λ2", "λ3", "ø [mm]", "o [mm]", "CoT [J/m]", f"vs {data['reference']} [%]",
+                  "CoT in its selection [J/m]"]
+        rows = [[r["label"], str(r["seed"]), f"{r['thigh_scale']:.2f}", f"{r['shank_scale']:.2f}",
+                 f"{r['foot_scale']:.2f}", f"{r['wheel_diameter_mm']:.0f}", f"{r['spring_offset_mm']:.0f}",
+                 _fmt(r["cot"]), _fmt(r["change_pct"], "{:+.2f}"), _fmt(r.get("cot_in_select"))]
+                for r in data["rows"]]
+        spread = data.get("change_pct_range")
+        thesis = data.get("thesis_change_pct_range")
+        goal = data.get("goal_pct")
+        line = (f"Against the study's pick: {spread[0]:+.2f} … {spread[1]:+.2f} %" if spread
+                else "No run's pick walked")
+        if thesis:
+            line += f" (thesis: {thesis[0]:+.2f} … {thesis[1]:+.2f} %"
+            line += f"; goal ≤ {goal:g} %)" if goal is not None else ")"
+        figs = []
+        for suffix, alt, caption in (("cot", "CoT change per seed", "CoT of each seed's pick against the study's "
+                                      "pick, all evaluated in one batch on the same episode."),
+                                     ("designs", "parameters per seed", "The picks' parameters, normalised to "
+                                      "the sampling box: different designs can reach near-equal CoT.")):
+            src = ctx.root / FOLDER / f"{name}_{suffix}.png"
+            if src.is_file():
+                shutil.copyfile(src, work / f"consistency_{name}_{suffix}.png")
+                figs.append(_figure(f"consistency_{name}_{suffix}.png", f"{name} {alt}", caption))
+        parts.append(f"<h3>{_e(name)}</h3><p>{_e(data['title'])}. {_e(line)}. Each selection: "
+                     f"{data['trials']} trials, batches of {data['batch']}, {data['startup_trials']} start-up.</p>"
+                     + _table(header, rows) + '<div class="figs">' + "".join(figs) + "</div>")
+    return "".join(parts)
+
+
+def _section_specialised(ctx) -> str:
+    """Tab. XVIII from DIR/specialised/ (codesign/study/specialised.py), when it has been run."""
+    from codesign.study import specialised
+
+    data = specialised.load(ctx.root)
+    head = "<h2>Universal against specialised policies (Tab. XVIII, Fig. 11)</h2>"
+    if data is None:
+        return (head + '<p class="note">Not run for this study: <code>dogger specialise --study DIR</code> trains '
+                "a policy on each compared design alone, with this study's preset, and adds the table here.</p>")
+    header = ["design", "π_u reward", "π_s reward", "π_u vs π_s [%]", "thesis π_u / π_s", "CoT π_u [J/m]",
+              "CoT π_s [J/m]", "CoT π_u vs π_s [%]"]
+    rows = []
+    for r in data["rows"]:
+        t = r.get("thesis")
+        rows.append([r["design"], _fmt(r["universal_reward"]), _fmt(r["specialised_reward"]),
+                     _fmt(r["change_pct"], "{:+.1f}"),
+                     f"{t[0]:.2f} / {t[1]:.2f} ({100 * (t[0] - t[1]) / t[1]:+.1f} %)" if t else "—",
+                     _fmt(r.get("universal_cot")), _fmt(r.get("specialised_cot")),
+                     _fmt(r.get("cot_change_pct"), "{:+.1f}")])
+    steps = f"{data['train_steps']:,} env steps" if data.get("train_steps") else "the preset's env steps"
+    return (head + f"<p>π_s trained on each design alone with the <code>{_e(data['preset'])}</code> preset "
+            f"({_e(steps)}), the universal policy's hyper-parameters. Both policies on the same episode of "
+            f"{_e(data['task'])} (seed {data['seed']}): its reward (the weighted reward terms summed) and CoT. Goal: "
+            f"|π_u vs π_s| ≤ {data['goal_pct']:g} % on every design.</p>" + _table(header, rows))
+
+
 def _section_outputs(ctx) -> str:
     rows = [[f"{t.name}*", f"export/{t.name}/print/", f"export/{t.name}/mjcf/scene.xml", f"bundle/{t.name}/"]
             for t in ctx.tasks]
@@ -672,7 +741,8 @@ def build_report(ctx, work: Path) -> dict[str, Any]:
     parts = [_section_study(ctx, selected, ctx.policy_info()), _section_designs(ctx, designs, evals, work),
              _section_cot(ctx, evals, work)]
     parts += [_section_task(ctx, t, evals[t.name], selected[t.name], work) for t in ctx.tasks]
-    parts += [_section_design_space(ctx, selected), renders, _section_provenance(prov), _section_outputs(ctx)]
+    parts += [_section_design_space(ctx, selected), _section_consistency(ctx, work), _section_specialised(ctx), renders,
+              _section_provenance(prov), _section_outputs(ctx)]
     (work / "provenance.json").write_text(json.dumps(prov, indent=1) + "\n")
     title = f"Dogger study {_e(spec.name)}"
     page = (f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8"><title>{title}</title>'

@@ -41,9 +41,12 @@ def finite_or_none(x: Any) -> Any:
     return float(x) if isinstance(x, (int, float)) and math.isfinite(x) else None
 
 
-def select_task(ctx, task, work: Path) -> dict[str, Any]:
-    """One task's selection into `work`; its summary (also written to WORK/<task>.json).
+def select_task(ctx, task, work: Path, *, seed: int | None = None, name: str | None = None) -> dict[str, Any]:
+    """One task's selection into `work`; its summary (also written to WORK/<name>.json).
 
+    `seed` (default: the study's) moves the sampler, the start-up designs, the noise, the pushes and
+    a random-command task's commands; `name` (default: the task's) names the storage, the Optuna
+    study and the summary (the consistency runs: `task1_seed1`, ...).
     Raises TimeLimitReached when the study's time limit stopped it short of the budget."""
     import optuna
 
@@ -51,21 +54,23 @@ def select_task(ctx, task, work: Path) -> dict[str, Any]:
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     spec = ctx.spec
-    db = (work / f"{task.name}.db").resolve()
+    seed = spec.seed if seed is None else int(seed)
+    name = task.name if name is None else name
+    db = (work / f"{name}.db").resolve()
     handle = open_storage(f"sqlite:///{db}", stale_callback=workers.retry_callback(1))
 
     def progress(p) -> None:
         best = f"{p.best_value:.2f} J/m (#{p.best_trial})" if p.best_trial is not None else "—"
-        ctx.say(f"  select {task.name}: {p.n_complete}/{p.budget} trials, best CoT {best}")
+        ctx.say(f"  select {name}: {p.n_complete}/{p.budget} trials, best CoT {best}")
         ctx.hook("select", task=task.name, n_complete=p.n_complete)
 
     try:
         result = select(ctx.evaluator(task), task, budget=spec.trials, storage=handle,
-                        study_name=task.name, seed=spec.seed,
+                        study_name=name, seed=seed,
                         plan=BatchPlan(batch_size=spec.batch, startup_batch=spec.batch),
                         sampler=SamplerConfig(n_startup_trials=spec.startup_trials),
                         policy=ctx.policy_tag(), progress=progress, stop_after_s=ctx.time_left())
-        study = optuna.load_study(study_name=task.name, storage=handle.storage)
+        study = optuna.load_study(study_name=name, storage=handle.storage)
         trials = [{"number": t.number, "state": t.state.name, "value": finite_or_none(t.value),
                    "params": {k: float(v) for k, v in t.params.items()},
                    "design": t.user_attrs.get("design"), "failed": t.user_attrs.get("failed") or False,
@@ -74,15 +79,15 @@ def select_task(ctx, task, work: Path) -> dict[str, Any]:
     finally:
         _close_sqlite(handle, db)
     if result.n_complete < spec.trials:
-        raise TimeLimitReached(f"{task.name}: {result.n_complete}/{spec.trials} trials kept")
+        raise TimeLimitReached(f"{name}: {result.n_complete}/{spec.trials} trials kept")
     summary = {
-        "task": task.name, "task_digest": task.digest(), "seed": spec.seed, "storage": f"{task.name}.db",
-        "study_name": task.name, "n_complete": result.n_complete, "best_trial": result.best_trial,
+        "task": task.name, "task_digest": task.digest(), "seed": seed, "storage": f"{name}.db",
+        "study_name": name, "n_complete": result.n_complete, "best_trial": result.best_trial,
         "best_value": result.best_value, "best_design": result.best_design.as_vector().tolist(),
         "best_params": result.best_params, "best_is_penalty": result.best_is_penalty,
         "n_failed_designs": result.n_failed_designs, "penalty": task.penalty, "trials": trials,
     }
-    state.write_json(work / f"{task.name}.json", summary)
+    state.write_json(work / f"{name}.json", summary)
     return summary
 
 

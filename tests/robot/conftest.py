@@ -117,3 +117,39 @@ class Kit:
 @pytest.fixture
 def kit() -> type[Kit]:
     return Kit
+
+
+def still_schedule(seconds: float = 10.0):
+    """Stand still for `seconds`: the command source of the runtime rigs."""
+    from robot.commands import ScheduleEntry, ScheduleSource, VelocityCommand
+
+    return ScheduleSource([ScheduleEntry(0.0, VelocityCommand()), ScheduleEntry(seconds, VelocityCommand())])
+
+
+def zero_policy(obs):
+    return np.zeros(12)
+
+
+@pytest.fixture
+def rig():
+    """rig(commands=None, policy=zero_policy, design=d1n, emulated_ids=None, telemetry=None, power_board=True,
+    **tables) -> (runtime, setup): the runtime on emulated motors over a first-order plant, closed at the end."""
+    from codesign.bundle import deploy_config
+    from robot.plant import FirstOrderPlant
+    from robot.runtime import Runtime
+    from robot.sim import build_emulated
+
+    made = []
+
+    def make(commands=None, policy=zero_policy, design=(1.0, 1.0, 1.0, 0.0, 0.0), emulated_ids=None,
+             telemetry=None, power_board=True, **tables):
+        config = deploy_config(design, deploy_params(**tables))
+        plant = FirstOrderPlant(12, q0=config.action.standing_pose)
+        setup = build_emulated(config, plant, commands or still_schedule(), telemetry=telemetry,
+                               power_board=power_board, emulated_motor_ids=emulated_ids)
+        made.append(setup)
+        return Runtime(config, policy, setup.hardware, setup.clock), setup
+
+    yield make
+    for s in made:
+        s.close()

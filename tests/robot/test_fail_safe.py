@@ -7,41 +7,11 @@ import can
 import numpy as np
 import pytest
 
-from codesign.bundle import deploy_config
 from robot import observation as ob
 from robot import power_board as pb
 from robot import safety as sf
-from robot.commands import ScheduleEntry, ScheduleSource, VelocityCommand
 from robot.cybergear import Mode
-from robot.plant import FirstOrderPlant
-from robot.runtime import Runtime
-from robot.sim import build_emulated
 from robot.telemetry import MemorySink, Telemetry
-
-
-def _schedule(seconds=10.0):
-    return ScheduleSource([ScheduleEntry(0.0, VelocityCommand()), ScheduleEntry(seconds, VelocityCommand())])
-
-
-def zero_policy(obs):
-    return np.zeros(12)
-
-
-@pytest.fixture
-def rig(kit):
-    """rig(policy=zero_policy, telemetry=None, **tables) -> (runtime, setup)."""
-    made = []
-
-    def make(policy=zero_policy, telemetry=None, **tables):
-        config = deploy_config((1.0, 1.0, 1.0, 0.0, 0.0), kit.deploy_params(**tables))
-        plant = FirstOrderPlant(12, q0=config.action.standing_pose)
-        setup = build_emulated(config, plant, _schedule(), telemetry=telemetry, power_board=False)
-        made.append(setup)
-        return Runtime(config, policy, setup.hardware, setup.clock), setup
-
-    yield make
-    for s in made:
-        s.close()
 
 
 def _errors(caplog):
@@ -49,7 +19,7 @@ def _errors(caplog):
 
 
 def test_a_motor_that_fails_to_enable_stops_every_motor_already_enabled(rig, caplog):
-    runtime, setup = rig()
+    runtime, setup = rig(power_board=False)
     setup.emulator.fail_enable(5)  # FR hip_pitch: motors 1-4 are enabled before it
     with caplog.at_level(logging.INFO):
         report = runtime.run(1.0)
@@ -83,7 +53,7 @@ class _FailingPolicy:
 @pytest.mark.parametrize("bad", ["raise", "nan", "inf", "big", "short"])
 def test_a_bad_policy_output_damps_in_the_same_period_with_one_line(rig, caplog, bad):
     policy = _FailingPolicy(bad)
-    runtime, setup = rig(policy=policy)
+    runtime, setup = rig(policy=policy, power_board=False)
     with caplog.at_level(logging.INFO):
         report = runtime.run(1.0, shutdown=False)
     assert [t.kind for t in report.trips] == [sf.POLICY_OUTPUT]
@@ -101,7 +71,7 @@ def test_a_bad_policy_output_damps_in_the_same_period_with_one_line(rig, caplog,
 
 def test_an_intermittent_motor_is_counted_reported_and_trips_past_the_rate(rig):
     sink = MemorySink()
-    runtime, setup = rig(telemetry=Telemetry([sink], 25.0, 0.2))
+    runtime, setup = rig(telemetry=Telemetry([sink], 25.0, 0.2), power_board=False)
     setup.clock.at(0.2, lambda: setup.emulator.set_intermittent(2, 20))  # FL hip_pitch: 5 %, under the rate
     setup.clock.at(0.6, lambda: setup.emulator.set_intermittent(7, 8))  # RL hip_abduction: 12.5 %
     report = runtime.run(3.0, shutdown=False)
@@ -131,14 +101,14 @@ def test_energy_counter_small_decrease_is_no_restart_and_never_counted_twice():
 
 
 def test_the_torque_limit_reaches_the_motors_own_parameter(rig):
-    runtime, setup = rig(control={"torque_limit": 8.0})
+    runtime, setup = rig(control={"torque_limit": 8.0}, power_board=False)
     assert runtime.start()
     assert all(m.params["limit_torque"] == pytest.approx(8.0) for m in setup.emulator.all_motors())
     assert runtime.report(0.0).torque_limit_nm == pytest.approx([8.0] * 12)
 
 
 def test_a_motor_that_keeps_another_torque_limit_is_never_enabled(rig, caplog):
-    runtime, setup = rig(control={"torque_limit": 8.0})
+    runtime, setup = rig(control={"torque_limit": 8.0}, power_board=False)
     setup.emulator.freeze_param(4, "limit_torque")  # keeps the firmware default 12 N·m
     with caplog.at_level(logging.INFO):
         report = runtime.run(1.0)
@@ -150,7 +120,7 @@ def test_a_motor_that_keeps_another_torque_limit_is_never_enabled(rig, caplog):
 
 def test_a_can_error_storm_is_logged_at_a_bounded_rate_and_counted(rig, caplog):
     sink = MemorySink()
-    runtime, setup = rig(telemetry=Telemetry([sink], 25.0, 0.2))
+    runtime, setup = rig(telemetry=Telemetry([sink], 25.0, 0.2), power_board=False)
     channel = setup.emulator.channels[1]
     noise = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
 

@@ -8,42 +8,13 @@ import can
 import numpy as np
 import pytest
 
-from codesign.bundle import deploy_config
 from robot import cybergear as cg
 from robot import safety as sf
-from robot.commands import CommandBounds, ScheduleEntry, ScheduleSource, TcpCommandSource, VelocityCommand
-from robot.plant import FirstOrderPlant
-from robot.runtime import Runtime
-from robot.sim import build_emulated
+from robot.commands import CommandBounds, TcpCommandSource, VelocityCommand
 from robot.spring import spring_torque
 
 T_INJECT = 0.5
 LIMIT = 0.040
-
-
-def _schedule(seconds=10.0):
-    return ScheduleSource([ScheduleEntry(0.0, VelocityCommand()), ScheduleEntry(seconds, VelocityCommand())])
-
-
-def zero_policy(obs):
-    return np.zeros(12)
-
-
-@pytest.fixture
-def rig(kit):
-    """rig(commands=None, policy=zero_policy, design=d1n, emulated_ids=None, **tables) -> (runtime, setup)."""
-    made = []
-
-    def make(commands=None, policy=zero_policy, design=(1.0, 1.0, 1.0, 0.0, 0.0), emulated_ids=None, **tables):
-        config = deploy_config(design, kit.deploy_params(**tables))
-        plant = FirstOrderPlant(12, q0=config.action.standing_pose)
-        setup = build_emulated(config, plant, commands or _schedule(), emulated_motor_ids=emulated_ids)
-        made.append(setup)
-        return Runtime(config, policy, setup.hardware, setup.clock), setup
-
-    yield make
-    for s in made:
-        s.close()
 
 
 def assert_damped_in_time(setup, t_fault, skip=()):
