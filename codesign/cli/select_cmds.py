@@ -260,7 +260,8 @@ def consistency_cmd(
         "to its report. Resumable; --time-limit stops between rounds (exit 3)."),
     policy: Optional[Path] = typer.Option(None, "--policy", help="Without --study: a trained run folder."),
     task: Optional[str] = typer.Option(None, "--task", help="Without --study: task1, task2 or a task TOML."),
-    seeds: int = typer.Option(5, "--seeds", help="Selection runs besides the study's own (thesis: 5)."),
+    seeds: int = typer.Option(5, "--seeds", help="With --study: selection runs besides the study's own, seeds "
+                              "+1 ... +N; without: runs with seeds 0 ... N-1 (thesis: 5)."),
     trials: int = typer.Option(1000, "--trials", help="Without --study: trials per run (thesis: 1000)."),
     batch: int = typer.Option(20, "--batch", help="Without --study: designs per round."),
     startup_trials: int = typer.Option(100, "--startup-trials", help="Without --study: random start-up trials."),

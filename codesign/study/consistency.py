@@ -28,7 +28,7 @@ import numpy as np
 
 from codesign.study import state
 from codesign.study.selecting import TimeLimitReached, finite_or_none, select_task
-from codesign.study.spec import StudyError, load_study
+from codesign.study.spec import StudyError
 
 FOLDER = "consistency"
 # The thesis's spread of the five runs against the seed-0 pick (Sec. IV-D1) and the issue's goal.
@@ -51,18 +51,11 @@ def run_consistency(root: str | Path, *, seeds: int = 5, say=print, time_limit_s
 
     Raises StudyError (not a finished selection, bad `seeds`) and TimeLimitReached (stopped at the
     time limit; rerunning continues)."""
-    from codesign.study.runner import Context
+    from codesign.study.runner import Context, open_study
 
     if isinstance(seeds, bool) or not isinstance(seeds, int) or not 1 <= seeds <= 20:
         raise StudyError(f"--seeds = {seeds!r} is out of range; allowed: an integer from 1 to 20 (thesis: 5)")
-    root = Path(root).resolve()
-    if not (root / state.STAGES_FILE).exists():
-        raise StudyError(f"{root} is not a study folder (no {state.STAGES_FILE}); run `dogger study run` first")
-    spec = load_study(root / state.SPEC_FILE)
-    folder = state.StudyFolder(root, spec)
-    folder.check()
-    if folder.entry("select") is None or folder.entry("policy") is None:
-        raise StudyError(f"{root}: the study's selection is not finished; run `dogger study resume {root}` first")
+    root, spec, folder = open_study(root, needs=("policy", "select"))
     with folder.lock():
         deadline = None if time_limit_s is None else time.monotonic() + time_limit_s
         ctx = Context(spec, folder, say, None, deadline)

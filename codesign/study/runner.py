@@ -379,6 +379,22 @@ def run_study(spec: StudySpec, out: str | Path, *, say: Say = print, hook: Hook 
     return StudyResult(folder.root, outcomes, selected)
 
 
+def open_study(root: str | Path, needs: tuple[str, ...]) -> tuple[Path, StudySpec, state.StudyFolder]:
+    """(root, spec, folder) of an existing study folder whose stages `needs` are done, for the commands
+    that work on a study after it ran (consistency, specialise); StudyError naming what to run first."""
+    root = Path(root).resolve()
+    if not (root / state.STAGES_FILE).exists():
+        raise StudyError(f"{root} is not a study folder (no {state.STAGES_FILE}); run `dogger study run` first")
+    spec = load_study(root / state.SPEC_FILE)
+    folder = state.StudyFolder(root, spec)
+    folder.check()
+    missing = [n for n in needs if folder.entry(n) is None]
+    if missing:
+        raise StudyError(f"{root}: the study's {' and '.join(missing)} stage is not finished; "
+                         f"run `dogger study resume {root}` first")
+    return root, spec, folder
+
+
 def resume_study(root: str | Path, **kwargs: Any) -> StudyResult:
     """Continue the study in `root` from its own study.toml (same checks as `run_study`)."""
     root = Path(root)

@@ -18,7 +18,7 @@ from typing import Any
 
 from codesign.study import state
 from codesign.study.selecting import TimeLimitReached, finite_or_none
-from codesign.study.spec import StudyError, load_study
+from codesign.study.spec import StudyError
 
 FOLDER = "specialised"
 RESULT = "specialised.json"
@@ -35,17 +35,10 @@ def run_specialised(root: str | Path, *, designs: list[str] | None = None, steps
     Raises StudyError (not a study with a policy, unknown design) and TimeLimitReached (stopped; the
     same call continues)."""
     from codesign.comparisons import specialise
-    from codesign.study.runner import Context
+    from codesign.study.runner import Context, open_study
     from geometry.design import Design
 
-    root = Path(root).resolve()
-    if not (root / state.STAGES_FILE).exists():
-        raise StudyError(f"{root} is not a study folder (no {state.STAGES_FILE}); run `dogger study run` first")
-    spec = load_study(root / state.SPEC_FILE)
-    folder = state.StudyFolder(root, spec)
-    folder.check()
-    if folder.entry("policy") is None:
-        raise StudyError(f"{root}: the study has no policy yet; run `dogger study resume {root}` first")
+    root, spec, folder = open_study(root, needs=("policy",))
     compared = dict(spec.designs_to_compare)
     chosen = list(compared) if designs is None else designs
     unknown = [d for d in chosen if d not in compared]
