@@ -26,7 +26,7 @@ def test_specialised_policy_against_the_universal_one(tmp_path):
                             "--preset", "smoke", "--steps", "256", "--task", str(task), "--out", str(out)],
                       env={"COLUMNS": "200"})
     assert r.exit_code == 0, r.output
-    row = next(line for line in r.output.splitlines() if "d2star" in line)
+    row = next(line for line in r.output.splitlines() if "d2star" in line and "│" in line)  # the table's row
     universal, specialised, change, cot_u, cot_s = [c.strip() for c in row.split("│")[2:7]]
     # the shipped π_u walks d2star; 256 steps of training cannot: its episode reward is far lower, and
     # the change column is π_u's gain over π_s relative to π_s
