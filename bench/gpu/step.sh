@@ -1,7 +1,9 @@
 # The GPU measurements still owed, one step per lent-machine command (each fits its 10 minutes with
 # slack; logs go into $OUT, which comes back even when a command is killed). Run on the machine as
-#   bash bench/gpu/step.sh STEP        (carry .whl and .anchors, and .whl_anchor for go1 and physics;
-#                                        see docs/benchmarks.md)
+#   bash bench/gpu/step.sh STEP        (carry .whl and .anchors, and .whl_anchor for go1 and physics:
+#                                        the two wheel folders no longer fit one call beside the
+#                                        checkout, so carry .whl in an earlier call on the same warm
+#                                        machine; see docs/benchmarks.md)
 # Steps, in the order to run them (one after another on one warm machine for back-to-back figures):
 #   latency    one selection episode (1000 steps) at B = 20 and 450: ours with the env's step,
 #              with mjx.step's solver loop, then the anchor's mjx_latency.py                 (~300 s)
