@@ -20,11 +20,12 @@ demo: install
 	$(VENV)/bin/dogger study run codesign/studies/quick.toml --out runs/demo
 
 # Two pytest-xdist workers (CI has 2 cores; most of the suite's time is single-threaded XLA
-# compilation), whole files per worker so a module's expensive fixture is built once.
+# compilation), whole files per worker so a module's expensive fixture is built once, and the tests
+# of the shared smoke study on one worker (the groups: tests/conftest.py).
 # `make test WORKERS=0` runs in one process.
 WORKERS ?= 2
 test: install
-	$(PY) -m pytest -q --durations=15 $(if $(filter 0,$(WORKERS)),,-n $(WORKERS) --dist loadfile)
+	$(PY) -m pytest -q --durations=15 $(if $(filter 0,$(WORKERS)),,-n $(WORKERS) --dist loadgroup)
 
 clean:
 	rm -rf build runs .pytest_cache

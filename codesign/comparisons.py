@@ -1,5 +1,6 @@
-"""The thesis's comparisons on MJX: designs side by side (Tab. XIV, Fig. 9) and consistency over seeds
-(Tab. XVII, Fig. 10). Every design of one comparison runs in one batch, with common random numbers.
+"""The thesis's comparisons on MJX: designs side by side (Tab. XIV, Fig. 9) and universal against
+specialised policies (Tab. XVIII). Consistency over seeds (Tab. XVII) is `codesign.study.consistency`.
+Every design of one comparison runs in one batch, with common random numbers.
 """
 
 from __future__ import annotations
@@ -39,32 +40,6 @@ def evaluate_designs(policy: Path, task: Task, designs: dict[str, Design], *, se
 def compare(policy: Path, task: Task, designs: dict[str, Design], *, seed: int = 0, baseline: str = "d1n"):
     results = evaluate_designs(policy, task, designs, seed=seed)
     return comparison_table(results, baseline, title=f"{task.name}: seed {seed}"), results
-
-
-def consistency(policy: Path, task: Task, *, seeds: int, budget: int, batch: int, startup_trials: int,
-                out: Path, reference: Design | None = None):
-    """Tab. XVII: one selection study per seed (`out/seed_<k>.db`), then every run's best design
-    re-evaluated together under seed 0, against `reference` (default: seed 0's best)."""
-    from codesign.selection import BatchPlan, SamplerConfig, select
-    from codesign.selection.mjx_evaluator import MjxEvaluator
-    from codesign.selection.reports import ConsistencyEntry, consistency_table
-
-    if seeds < 1 or budget < 1 or batch < 1 or not 1 <= startup_trials <= budget:
-        raise ValueError("consistency needs seeds ≥ 1, trials ≥ 1, batch ≥ 1 and 1 ≤ startup trials ≤ trials")
-    evaluator = MjxEvaluator(policy, task)
-    out.mkdir(parents=True, exist_ok=True)
-    best: dict[str, tuple[int, Design]] = {}
-    for k in range(seeds):
-        result = select(evaluator, task, budget=budget, storage=f"sqlite:///{out / f'seed_{k}.db'}", seed=k,
-                        plan=BatchPlan(batch_size=batch, startup_batch=min(batch, startup_trials)),
-                        sampler=SamplerConfig(n_startup_trials=startup_trials), policy=str(policy))
-        best[f"seed {k}"] = (k, result.best_design)
-    ref_label = "reference" if reference is not None else "seed 0"
-    designs = ({ref_label: reference} if reference is not None else {}) | {k: d for k, (_, d) in best.items()}
-    results = evaluate_designs(policy, task, designs, seed=0)
-    entries = [ConsistencyEntry(label, designs[label], results[label].cot,
-                                best[label][0] if label in best else None) for label in designs]
-    return consistency_table(entries, ref_label, title=f"{task.name}: {seeds} seeds")
 
 
 def specialise(universal: Path, designs: dict[str, Design], *, preset: str, out: Path, task: Task, seed: int = 0,

@@ -8,6 +8,11 @@ folder for this run only (removed at the end), so no run sees another's programs
 `make test` runs the suite on two pytest-xdist workers, which start with COLUMNS=80 set; rich
 fixes a console's width from COLUMNS when the console is made (at import), so the CLI tests that
 ask for wide output (`env={"COLUMNS": ...}`) would get 80 there and nowhere else. The workers drop it.
+
+Scheduling (`make test` runs `--dist loadgroup`): each file's tests stay on one worker (its module
+fixtures are built once), and every test that uses the session's smoke study (tests/study/conftest.py,
+~10 minutes of training, selection and report on a CI core) runs on one worker, so that it is built
+once and not once per worker. That group is handed out first: it is the longest.
 """
 
 from __future__ import annotations
@@ -36,6 +41,17 @@ def pytest_unconfigure(config) -> None:
 
 
 import pytest  # noqa: E402
+
+SMOKE_GROUP = "smoke_study"
+
+
+def pytest_collection_modifyitems(config, items) -> None:
+    """The xdist groups of the module docstring; the smoke-study group first (longest job first)."""
+    for item in items:
+        if item.get_closest_marker("xdist_group") is None:
+            uses_smoke = SMOKE_GROUP in getattr(item, "fixturenames", ())
+            item.add_marker(pytest.mark.xdist_group(SMOKE_GROUP if uses_smoke else item.nodeid.split("::")[0]))
+    items.sort(key=lambda item: item.get_closest_marker("xdist_group").args[0] != SMOKE_GROUP)  # stable
 
 
 @pytest.fixture(scope="session")

@@ -258,39 +258,86 @@ def consistency_cmd(
         None, "--study", help="A study folder (dogger study run): repeat each of its tasks' selection with "
         "--seeds other seeds (its policy, budget and batch), evaluate the picks together and add Tab. XVII "
         "to its report. Resumable; --time-limit stops between rounds (exit 3)."),
-    policy: Optional[Path] = typer.Option(None, "--policy", help="Without --study: a trained run folder."),
+    policy: Optional[Path] = typer.Option(None, "--policy", help="Without --study: a trained run folder; "
+                                          "--out becomes a study of --task with this policy (seed 0)."),
     task: Optional[str] = typer.Option(None, "--task", help="Without --study: task1, task2 or a task TOML."),
-    seeds: int = typer.Option(5, "--seeds", help="With --study: selection runs besides the study's own, seeds "
-                              "+1 ... +N; without: runs with seeds 0 ... N-1 (thesis: 5)."),
+    seeds: int = typer.Option(5, "--seeds", help="Selection runs besides the seed-0 one (the study's own): seeds "
+                              "+1 ... +N (thesis: 5)."),
     trials: int = typer.Option(1000, "--trials", help="Without --study: trials per run (thesis: 1000)."),
     batch: int = typer.Option(20, "--batch", help="Without --study: designs per round."),
     startup_trials: int = typer.Option(100, "--startup-trials", help="Without --study: random start-up trials."),
-    reference: Optional[str] = typer.Option(None, "--reference", help="Without --study: design the changes are "
-                                            "measured against (default: seed 0's pick)."),
-    out: Path = typer.Option(Path("runs/consistency"), "--out", help="Without --study: folder for the per-seed "
-                             "studies."),
-    time_limit: Optional[float] = typer.Option(None, "--time-limit", help="With --study: wall seconds, then stop "
-                                               "at the next selection round, keep the work and exit 3."),
+    out: Path = typer.Option(Path("runs/consistency"), "--out", help="Without --study: the study folder made "
+                             "for --policy and --task (rerun the same command to continue it)."),
+    time_limit: Optional[float] = typer.Option(None, "--time-limit", help="Wall seconds, then stop at the next "
+                                               "selection round, keep the work and exit 3."),
 ) -> None:
     """Consistency of the selection over seeds (thesis Fig. 10, Tab. XVII)."""
     if study is not None:
         return _consistency_of_study(study, seeds, time_limit, given=[n for n, v in (
-            ("--policy", policy), ("--task", task), ("--reference", reference)) if v is not None])
+            ("--policy", policy), ("--task", task)) if v is not None])
+    _consistency_of_policy(policy, task, seeds=seeds, trials=trials, batch=batch, startup_trials=startup_trials,
+                           out=out, time_limit=time_limit)
+
+
+def _consistency_of_policy(policy: Optional[Path], task: Optional[str], *, seeds: int, trials: int, batch: int,
+                           startup_trials: int, out: Path, time_limit: Optional[float]) -> None:
+    """`--policy RUN --task T`: the same path as `--study`, on a study of one task that this writes in
+    `out` (seed 0's selection, the reference) and selects only, so the numbers of the two modes agree."""
+    from codesign.cli.study_cmds import TIME_LIMIT_EXIT, _say, _time_limit
+
     with refusals():
-        from codesign.comparisons import consistency
-        from codesign.task import load_task
-        from geometry import Design
+        import time
+
+        import tomli_w
+
+        from codesign.study.spec import parse_study
 
         if policy is None or task is None:
             raise ValueError("give --study DIR, or --policy RUN_DIR and --task TASK")
-        loaded = load_task(task)
-        ref = Design.parse(reference) if reference else None
+        _time_limit(time_limit)
+        for flag, value, low in (("--trials", trials, 1), ("--batch", batch, 1), ("--startup-trials", startup_trials, 1)):
+            if value < low:
+                raise ValueError(f"{flag} = {value} is out of range; allowed: an integer >= {low}")
+        if not startup_trials <= trials or not batch <= trials:
+            raise ValueError(f"--startup-trials = {startup_trials} and --batch = {batch} must not exceed "
+                             f"--trials = {trials}")
+        if not 1 <= seeds <= 20:
+            raise ValueError(f"--seeds = {seeds} is out of range; allowed: an integer from 1 to 20 (thesis: 5)")
         if not Path(policy).is_dir():
             raise FileNotFoundError(f"--policy {policy}: not a run folder")
-        table = consistency(policy, loaded, seeds=seeds, budget=trials, batch=batch,
-                            startup_trials=startup_trials, out=out, reference=ref)
-    console.print(table.to_rich())
-    (out / "consistency.md").write_text(table.to_markdown())
+        text = tomli_w.dumps({"study": {"name": "consistency", "preset": "paper",
+                                        "policy": str(Path(policy).resolve()), "seed": 0, "tasks": [task],
+                                        "trials": trials, "batch": batch, "startup_trials": startup_trials}})
+        spec = parse_study(text, source="--policy/--task", base=Path.cwd())
+        quiet_mjx_import()
+        from codesign.study import consistency, run_study
+        from codesign.study.selecting import TimeLimitReached
+
+        say = _say(False)
+        t0 = time.monotonic()
+        result = run_study(spec, out, say=say, until="select", time_limit_s=time_limit)
+        if result.stopped_in is not None:
+            err_console.print("stopped at the time limit, the finished rounds kept; the same command continues",
+                              markup=False, soft_wrap=True)
+            raise typer.Exit(TIME_LIMIT_EXIT)
+        try:
+            left = None if time_limit is None else max(time_limit - (time.monotonic() - t0), 1e-3)
+            tables = consistency.run_consistency(out, seeds=seeds, say=say, time_limit_s=left)
+        except TimeLimitReached as stop:
+            err_console.print(f"stopped at the time limit ({stop}), the finished rounds kept; the same command "
+                              "continues", markup=False, soft_wrap=True)
+            raise typer.Exit(TIME_LIMIT_EXIT) from None
+    _print_consistency(tables, seeds, Path(out))
+
+
+def _print_consistency(tables: dict, seeds: int, root: Path) -> None:
+    for name, data in tables.items():
+        spread = data["change_pct_range"]
+        thesis = data["thesis_change_pct_range"]
+        console.print(f"{name}: the picks of {seeds} other seeds against {data['reference']}: "
+                      + (f"{spread[0]:+.2f} … {spread[1]:+.2f} %" if spread else "none walked")
+                      + (f" (thesis {thesis[0]:+.2f} … {thesis[1]:+.2f} %)" if thesis else "")
+                      + f"; table {root / 'consistency' / (name + '.md')}", soft_wrap=True)
 
 
 def _consistency_of_study(root: Path, seeds: int, time_limit: Optional[float], given: list[str]) -> None:
@@ -312,13 +359,7 @@ def _consistency_of_study(root: Path, seeds: int, time_limit: Optional[float], g
                               "continues", markup=False, soft_wrap=True)
             raise typer.Exit(TIME_LIMIT_EXIT) from None
         resume_study(root, say=say, redo=("report",))
-    for name, data in tables.items():
-        spread = data["change_pct_range"]
-        thesis = data["thesis_change_pct_range"]
-        console.print(f"{name}: the picks of {seeds} other seeds against {data['reference']}: "
-                      + (f"{spread[0]:+.2f} … {spread[1]:+.2f} %" if spread else "none walked")
-                      + (f" (thesis {thesis[0]:+.2f} … {thesis[1]:+.2f} %)" if thesis else "")
-                      + f"; table {root / 'consistency' / (name + '.md')}", soft_wrap=True)
+    _print_consistency(tables, seeds, root)
     console.print(f"report: {root / 'report' / 'index.html'}", soft_wrap=True)
 
 

@@ -101,7 +101,10 @@ def _setup(env: Env, config: PPOConfig, network_factory: NetworkFactory | None, 
     core = Core(env=wrap_for_training(env, config.episode_length), networks=networks,
                 optimizer=make_optimizer(config), config=config)
     mesh = make_mesh(num_devices)
-    abstract = jax.eval_shape(lambda k: init_train_state(core, k), jax.random.key(0))
+    # One function object for the shapes and the jitted init: JAX caches a trace per function, so the
+    # init (two MJX resets under vmap, ~20 s of tracing on a CPU) is traced once, not twice.
+    init_fn = lambda k: init_train_state(core, k)  # noqa: E731
+    abstract = jax.eval_shape(init_fn, jax.random.key(0))
     shardings = full_shardings(mesh, state_specs(), abstract)
     env_shardings = {name: getattr(shardings, name) for name in ENV_FIELDS}
     evaluate = None
@@ -116,7 +119,7 @@ def _setup(env: Env, config: PPOConfig, network_factory: NetworkFactory | None, 
     return _Run(
         config=config, core=core,
         step=make_training_step(core, mesh, donate=jax.default_backend() != "cpu", shardings=shardings),
-        init=jax.jit(lambda k: init_train_state(core, k), out_shardings=shardings),
+        init=jax.jit(init_fn, out_shardings=shardings),
         env_fields=jax.jit(lambda k: init_env_fields(core, k), out_shardings=env_shardings),
         abstract=abstract, shardings=shardings, evaluate=evaluate,
         ckpt_dir=None if out_dir is None else out_dir / "checkpoints",

@@ -100,17 +100,6 @@ def test_evaluate_writes_the_tab_xiv_table_and_chart(trained, tmp_path):
     assert r.exit_code == 2 and "--storage" in r.output
 
 
-def test_consistency_over_two_seeds(trained, tmp_path):
-    task = short_task(tmp_path, 50, 1.0)
-    out = tmp_path / "cons"
-    r = runner.invoke(app, ["consistency", "--policy", str(trained), "--task", str(task), "--seeds", "2",
-                            "--trials", "4", "--batch", "4", "--startup-trials", "4", "--out", str(out)])
-    assert r.exit_code == 0, r.output
-    assert (out / "seed_0.db").exists() and (out / "seed_1.db").exists()
-    text = (out / "consistency.md").read_text()
-    assert "seed 0" in text and "seed 1" in text
-
-
 def test_bundle_onnx_equals_the_jax_policy(trained, tmp_path):
     """onnxruntime on the bundle's policy.onnx vs the trainer's jitted policy: 1000 random observations."""
     import numpy as np

@@ -5,11 +5,13 @@ runs are not reused."""
 import json
 import re
 import shutil
+from pathlib import Path
 
 import pytest
 from typer.testing import CliRunner
 
 from codesign.cli import app
+from geometry.design import FIELDS
 
 runner = CliRunner()
 
@@ -102,6 +104,44 @@ def test_runs_of_another_policy_or_selection_are_started_over(ran, tmp_path):
     assert r.exit_code == 0, r.output
     assert "starting over" in flat(r.output)
     assert not (root / "consistency" / "task1_seed2.json").exists()  # the old folder is gone
+
+
+def test_the_policy_mode_is_a_study_of_its_task_and_agrees_with_the_study_mode(smoke_study, ran, tmp_path):
+    """`--policy RUN --task T` writes a study of T with that policy (seed 0) and selects only: on the smoke
+    study's policy, task and budget, seed 0's and seed 1's picks and CoTs are the --study mode's."""
+    task = tmp_path / "task1_50.toml"
+    tasks = Path(__file__).resolve().parents[2] / "codesign" / "tasks"
+    task.write_text(re.sub(r"(?m)^episode_steps = \d+", "episode_steps = 50", (tasks / "task1.toml").read_text()))
+    out = tmp_path / "cons"
+    r = runner.invoke(app, ["consistency", "--policy", str(smoke_study["dir"] / "policy"), "--task", str(task),
+                            "--seeds", "1", "--trials", "4", "--batch", "4", "--startup-trials", "4", "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    assert "task1: the picks of 1 other seeds against task1*" in flat(r.output)
+    assert not (out / "export").exists() and not (out / "report").exists()  # selection only
+    mine = {row["label"]: row for row in json.loads((out / "consistency" / "task1.json").read_text())["rows"]}
+    study = {row["label"]: row for row in json.loads((ran[0] / "consistency" / "task1.json").read_text())["rows"]}
+    assert list(mine) == ["task1*", "task1* seed 1"]
+    for label, row in mine.items():
+        assert {k: row[k] for k in FIELDS} == pytest.approx({k: study[label][k] for k in FIELDS}, rel=1e-9)
+        assert row["cot"] == pytest.approx(study[label]["cot"], rel=1e-5)
+    # the same command again: every stage and seed is reused
+    r = runner.invoke(app, ["consistency", "--policy", str(smoke_study["dir"] / "policy"), "--task", str(task),
+                            "--seeds", "1", "--trials", "4", "--batch", "4", "--startup-trials", "4", "--out", str(out)])
+    assert r.exit_code == 0 and "seed 1 (" not in r.output and "select: skipped" in flat(r.output), r.output
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--trials", "0"], "--trials = 0 is out of range"),
+    (["--startup-trials", "8", "--trials", "4"], "must not exceed --trials = 4"),
+    (["--seeds", "21"], "--seeds = 21 is out of range"),
+    (["--task", "task9"], "task9"),
+])
+def test_the_policy_mode_refuses_bad_input_before_any_work(tmp_path, args, message):
+    policy = Path(__file__).resolve().parents[2] / "codesign" / "policies" / "universal"
+    r = runner.invoke(app, ["consistency", "--policy", str(policy), "--task", "task1", *args,
+                            "--out", str(tmp_path / "cons")])
+    assert r.exit_code == 2 and message in flat(r.output), r.output
+    assert not (tmp_path / "cons").exists()
 
 
 @pytest.mark.parametrize("args, message", [
