@@ -64,3 +64,5 @@ PY
 log "server on 127.0.0.1:$PORT, data in $DIR/data; stop: ${RUN_AS[*]} $BIN/pg_ctl -D $DIR/data stop"
 echo "export DOGGER_TEST_POSTGRES_URL=postgresql+psycopg2://$DB_USER@127.0.0.1:$PORT/dogger_test"
 echo "export DOGGER_TEST_POSTGRES_DIR=$DIR"
+# the command that stops this server (.ci/run runs it on exit)
+printf 'export DOGGER_TEST_POSTGRES_STOP=%q\n' "${RUN_AS[*]} $BIN/pg_ctl -D $DIR/data -m fast -w stop"

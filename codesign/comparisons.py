@@ -28,10 +28,11 @@ def best_design(storage: str) -> tuple[str, Design]:
 
 
 def evaluate_designs(policy: Path, task: Task, designs: dict[str, Design], *, seed: int = 0):
-    """Results per design label (an `EvalResult` each)."""
+    """Results per design label (an `EvalResult` each), run as `dogger evaluate` runs a task: with its
+    disturbances only if the task's `[disturbances] in_evaluation` says so (as `robot sim` runs it)."""
     from codesign.selection.mjx_evaluator import MjxEvaluator
 
-    evaluator = MjxEvaluator(policy, task)
+    evaluator = MjxEvaluator(policy, task, disturbances=task.disturbances.in_evaluation)
     vectors = np.array([d.as_vector() for d in designs.values()])
     results = evaluator(vectors, seed)
     return dict(zip(designs, results))

@@ -13,6 +13,7 @@ from codesign.env.quadruped import QuadrupedEnv
 from codesign.rollout import run_episode
 from geometry.design import Design
 from robot.energy import P_SYSTEM_W
+from robot.measure import DEFAULT_ENERGY, figures
 
 
 def checkpoint_file(policy: Path) -> Path:
@@ -48,13 +49,16 @@ def evaluate_policy(policy: Path, designs: list[Design], *, speed: float = 0.5, 
     rows = []
     for i, d in enumerate(designs):
         vx = ep.forward_velocity[i, settle:]
-        distance = float(np.linalg.norm(np.diff(ep.xy[i], axis=0), axis=1).sum())
-        energy = float((ep.power_mech[i].sum() + P_SYSTEM_W * steps) * ep.dt)
+        # Δs and E as every command computes them (robot.measure; the built-in tasks' accounting)
+        nan = bool(ep.nan[i])
+        f = None if nan else figures(power_sampled_w=ep.power_mech[i], power_mean_w=ep.power_mech_mean[i],
+                                     xy=ep.xy[i], dt=ep.dt, system_power_w=P_SYSTEM_W, energy_mode=DEFAULT_ENERGY)
         rows.append({"label": d.label(), "vx_mean": float(vx.mean()), "tracking_error": float(np.abs(vx - speed).mean()),
-                     "fell": bool(ep.fell[i]), "cot": energy / max(distance, 1e-9), "distance": distance,
+                     "fell": bool(ep.fell[i]) or nan, "cot": float("inf") if nan else f.cot,
+                     "distance": 0.0 if nan else f.distance_m,
                      "commanded": abs(speed) * steps * env.dt,
-                     "energy_mech_j": float(ep.power_mech[i].sum() * ep.dt),
-                     "power_mech": float(ep.power_mech[i].mean()),
+                     "energy_mech_j": float("nan") if nan else f.energy_mech_wh * 3600.0,
+                     "power_mech": float("nan") if nan else f.energy_mech_wh * 3600.0 / f.seconds,
                      "loop_gap_mm": float(ep.loop_gap[i] * 1e3),
                      "reward_terms": {k: float(v[i]) for k, v in ep.reward_terms.items()}})
     return rows

@@ -11,6 +11,8 @@ summed over the twelve motors, plus the constant draw of the rest of the electro
 
 Energy is the left Riemann sum of the power over the control steps (Eq. 8), E = Σ_t P(t)·Δt, and the
 cost of transport is energy over ground distance: CoT = E_total / Δs, CoT_mech = E_mech / Δs, in J/m.
+How an episode's Δs and E are measured (the route walked; the sampled or integrated power) is
+`robot.measure`, the one definition every command uses.
 
 Regeneration: the back-EMF term K_v·τ·q̇/K_T is negative whenever the motor brakes (τ and q̇ of
 opposite sign), and when it outweighs the winding loss the motor's power is negative. The formula is
@@ -24,7 +26,6 @@ arrays inside a jitted step; the episode functions below are host-side numpy.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from typing import Any
 
@@ -39,27 +40,6 @@ JOULES_PER_WH = 3600.0
 MetricError = EnergyError  # one error class for bad energy input, on the robot and in training
 
 DEFAULT_POWER_MODEL = PowerModel()
-
-
-@dataclasses.dataclass(frozen=True)
-class EpisodeEnergy:
-    """Energy summary of one episode (the rows of thesis Tab. XIII–XVI).
-
-    Attributes:
-      distance: Δs, ground-plane distance travelled, m.
-      energy_wh: E_total, Wh.
-      energy_mech_wh: E_mech (motors only), Wh.
-      cot: E_total / Δs, J/m (inf when Δs is 0).
-      cot_mech: E_mech / Δs, J/m (inf when Δs is 0).
-      duration: episode length, s.
-    """
-
-    distance: float
-    energy_wh: float
-    energy_mech_wh: float
-    cot: float
-    cot_mech: float
-    duration: float
 
 
 def power(tau: Any, qvel: Any, model: PowerModel = DEFAULT_POWER_MODEL, *, per_motor: bool = False) -> Any:
@@ -148,7 +128,7 @@ def cost_of_transport(
       tau: motor torques, (steps, 12), N·m.
       qvel: joint velocities, (steps, 12), rad/s.
       dt: duration of one step, s (the 50 Hz control step is 0.02).
-      distance_m: Δs, distance travelled, m (see `path_length`). 0 gives inf.
+      distance_m: Δs, distance travelled, m (robot.measure.distance). 0 gives inf.
       constants: power-model constants.
 
     Returns:
@@ -157,71 +137,3 @@ def cost_of_transport(
     distance = _check_distance(distance_m)
     e_total, e_mech = episode_energy_j(tau, qvel, dt, constants=constants)
     return _per_metre(e_total, distance), _per_metre(e_mech, distance)
-
-
-def path_length(xy: Any, *, stride: int = 1) -> Any:
-    """Ground-plane path length of a trajectory: the sum of the segment lengths.
-
-    The torso sways sideways at every step, and the sway adds to the path; `stride` > 1 measures
-    between every stride-th sample to filter it (stride 25 = 0.5 s at 50 Hz). The thesis measured
-    the real robot's distance along the floor plan, which the default (stride 1) slightly exceeds.
-
-    Args:
-      xy: positions, shape (..., steps, 2) (extra trailing columns such as z are refused), m.
-      stride: measure between every stride-th sample; the last sample is always included.
-
-    Returns:
-      Path length in m, shape (...) (a float for a single trajectory).
-    """
-    arr = np.asarray(xy, dtype=np.float64)
-    if arr.ndim < 2 or arr.shape[-1] != 2:
-        raise MetricError(f"xy must have shape (..., steps, 2), got {arr.shape}")
-    if isinstance(stride, bool) or not isinstance(stride, int) or stride < 1:
-        raise MetricError(f"stride = {stride!r} is out of range; allowed: an integer >= 1")
-    n = arr.shape[-2]
-    if n < 2:
-        return np.zeros(arr.shape[:-2]) if arr.ndim > 2 else 0.0
-    idx = list(range(0, n, stride))
-    if idx[-1] != n - 1:
-        idx.append(n - 1)
-    pts = arr[..., idx, :]
-    seg = np.linalg.norm(np.diff(pts, axis=-2), axis=-1)
-    total = seg.sum(axis=-1)
-    if not np.all(np.isfinite(total)):
-        raise MetricError("xy contains NaN or infinite positions")
-    return float(total) if np.ndim(total) == 0 else total
-
-
-def episode_energy(
-    tau: Any,
-    qvel: Any,
-    dt: float,
-    xy: Any,
-    *,
-    constants: PowerModel = DEFAULT_POWER_MODEL,
-    stride: int = 1,
-) -> EpisodeEnergy:
-    """Everything thesis Tab. XIII–XVI report for one episode.
-
-    Args:
-      tau: motor torques, (steps, 12), N·m.
-      qvel: joint velocities, (steps, 12), rad/s.
-      dt: duration of one step, s.
-      xy: torso ground-plane positions, (steps + 1, 2) or (steps, 2), m.
-      constants: power-model constants.
-      stride: see `path_length`.
-
-    Returns:
-      The episode's `EpisodeEnergy`.
-    """
-    distance = path_length(xy, stride=stride)
-    e_total, e_mech = episode_energy_j(tau, qvel, dt, constants=constants)
-    steps = np.asarray(tau).shape[0]
-    return EpisodeEnergy(
-        distance=distance,
-        energy_wh=e_total / JOULES_PER_WH,
-        energy_mech_wh=e_mech / JOULES_PER_WH,
-        cot=_per_metre(e_total, distance),
-        cot_mech=_per_metre(e_mech, distance),
-        duration=steps * float(dt),
-    )

@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from codesign.env.quadruped import QuadrupedEnv
+from codesign.env.quadruped import QuadrupedEnv, power_terms
 from mjcf_builder.loops import connect_gaps, connect_ids
 from robot.energy import motor_power
 
@@ -33,13 +33,17 @@ class Episode:
     forward_velocity: np.ndarray  # (B, T) body-frame vx
     lateral_velocity: np.ndarray  # (B, T)
     yaw_rate: np.ndarray  # (B, T)
-    power_mech: np.ndarray  # (B, T) W, Eq. 4
+    power_mech: np.ndarray  # (B, T) W, Eq. 4 at the end of each control step (Eq. 8's sample)
+    power_mech_mean: np.ndarray  # (B, T) W, Eq. 4 averaged over each control step's physics steps
     xy: np.ndarray  # (B, T, 2) torso position
     fell: np.ndarray  # (B,) bool: terminated at some step
     nan: np.ndarray  # (B,) bool
     loop_gap: np.ndarray  # (B,) m: the widest any closed loop opened over the episode (mjcf_builder.loops)
     reward_terms: dict[str, np.ndarray]  # name -> (B,) episode sums
     dt: float
+    # Eq. 4's two terms (winding loss, back-EMF term), (B, T) W each: "sampled" at the step's end, "mean"
+    # over its physics steps (their sums are power_mech and power_mech_mean)
+    power_terms: dict = dataclasses.field(default_factory=dict)  # copper, emf, copper_mean, emf_mean
 
 
 def run_episode(env: QuadrupedEnv, policy: Callable[[jax.Array], jax.Array], commands: np.ndarray, *,
@@ -55,12 +59,14 @@ def run_episode(env: QuadrupedEnv, policy: Callable[[jax.Array], jax.Array], com
     out = jax.device_get(fn(rows, jnp.asarray(commands, dtype=jnp.float32), jax.random.PRNGKey(seed)))
     done = np.asarray(out["done"]).T > 0
     power, xy = np.asarray(out["power"]).T, np.transpose(np.asarray(out["xy"]), (1, 0, 2))
-    finite = np.isfinite(power).all(axis=1) & np.isfinite(xy).all(axis=(1, 2))
+    finite = (np.isfinite(power).all(axis=1) & np.isfinite(np.asarray(out["power_mean"])).all(axis=0)
+              & np.isfinite(xy).all(axis=(1, 2)))
     return Episode(
         forward_velocity=np.asarray(out["vx"]).T, lateral_velocity=np.asarray(out["vy"]).T,
-        yaw_rate=np.asarray(out["wz"]).T, power_mech=power, xy=xy, fell=done.any(axis=1), nan=~finite,
+        yaw_rate=np.asarray(out["wz"]).T, power_mech=power, power_mech_mean=np.asarray(out["power_mean"]).T, xy=xy, fell=done.any(axis=1), nan=~finite,
         reward_terms={k: np.asarray(v).sum(axis=0) for k, v in out["terms"].items()}, dt=env.dt,
         loop_gap=np.asarray(out["loop"]).max(axis=0),
+        power_terms={k: np.asarray(out[k]).T for k in ("copper", "emf", "copper_mean", "emf_mean")},
     )
 
 
@@ -92,6 +98,10 @@ def _episode_fn(env: QuadrupedEnv, policy: Callable, devices: int = 1) -> Callab
             "vy": jax.vmap(lambda r, v: (r.T @ v)[1])(data.xmat[:, env._torso], data.qvel[:, :3]),
             "wz": data.qvel[:, 5],
             "power": motor_power(jnp, data.actuator_force, data.qvel[:, env._dadr]),
+            "power_mean": nxt.metrics["power_motor_mean"],
+            "copper_mean": nxt.metrics["power_copper_mean"], "emf_mean": nxt.metrics["power_emf_mean"],
+            "copper": jax.vmap(lambda f, v: power_terms(f, v)[0])(data.actuator_force, data.qvel[:, env._dadr]),
+            "emf": jax.vmap(lambda f, v: power_terms(f, v)[1])(data.actuator_force, data.qvel[:, env._dadr]),
             "xy": data.qpos[:, :2],
             "done": nxt.done,
             "loop": widest(nxt.info.model["eq_data"], data.xpos, data.xmat),

@@ -40,6 +40,8 @@ def agreement_task(task: str | Task, steps: int | None = None, *, disturbances: 
     if not disturbances:
         changes["disturbances"] = NO_DISTURBANCES
         changes["name"] = changes.get("name", t.name) + "_nodist"
+    else:  # kept in the MJX evaluation (the plant has none)
+        changes["disturbances"] = dataclasses.replace(t.disturbances, in_evaluation=True)
     return dataclasses.replace(t, **changes)
 
 
@@ -74,7 +76,8 @@ def sim_bundle(bundle_dir: Path, task: Task, seed: int = 0, *, telemetry=None):
     schedule = ScheduleSource.from_steps(task.commands(seed), task.control_dt, b.config.command_bounds, task.name)
     payload = b.root / "model" / "scene_payload.xml"
     model = payload if task.payload_kg > 0 and payload.is_file() else None
-    return simulate(b, schedule, telemetry=telemetry, model_path=model)
+    return simulate(b, schedule, telemetry=telemetry, model_path=model, energy_mode=task.measure.energy,
+                    distance_mode=task.measure.distance)
 
 
 def evaluate(policy: Path, task: Task, designs: Sequence[Design], seed: int = 0, *, batch: int | None = None) -> list:
@@ -90,7 +93,8 @@ def evaluate(policy: Path, task: Task, designs: Sequence[Design], seed: int = 0,
     ckpt = checkpoint_file(policy)
     sha = hashlib.sha256(ckpt.read_bytes()).hexdigest()
     vectors = np.array([d.as_vector() for d in designs])
-    return evaluator_for(ckpt, sha, task, batch or len(designs))(vectors, seed)
+    return evaluator_for(ckpt, sha, task, batch or len(designs),
+                         disturbances=task.disturbances.in_evaluation)(vectors, seed)
 
 
 def _pct(a: float, b: float) -> float:
@@ -108,24 +112,26 @@ def compare(policy: Path, task: Task, designs: Sequence[Design], seed: int = 0, 
         for i, (d, ev) in enumerate(zip(designs, mjx)):
             bundle = write_design_bundle(d, root / f"bundle_{i}", policy)
             sim = sim_bundle(bundle, task, seed)
-            sampled_total_wh = sim.mech_energy_sampled_wh + (sim.energy_model_wh - sim.mech_energy_wh)
-            # the MJX evaluation's accounting (Eq. 8 at the control rate) is what it is compared on;
-            # the integral of Eq. 4 (what the power board measures) is kept beside it
+            # both sides by the task's [measure] definitions (robot.measure): Δs the route walked,
+            # E_mech by the task's accounting; the other accounting is kept beside it
+            mech_wh = sim.mech_energy_sampled_wh if sim.energy_mode == "sampled" else sim.mech_energy_wh
+            system_wh = sim.energy_model_wh - sim.mech_energy_wh
             row = {
                 "design": d.label(), "vector": d.as_vector().tolist(), "task": task.name, "seed": seed,
                 "mjx": {"distance_m": ev.distance, "energy_wh": ev.energy_wh, "energy_mech_wh": ev.energy_mech_wh,
                         "cot": ev.cot, "cot_mech": ev.cot_mech, "fell": ev.fell},
-                "sim": {"distance_m": sim.distance_m, "energy_wh": sampled_total_wh,
-                        "energy_mech_wh": sim.mech_energy_sampled_wh, "cot": sim.cot_sampled_j_per_m,
-                        "cot_mech": sim.mech_energy_sampled_wh * 3600.0 / sim.distance_m if sim.distance_m > 0 else math.inf,
+                "sim": {"distance_m": sim.distance_m, "energy_wh": mech_wh + system_wh,
+                        "energy_mech_wh": mech_wh, "cot": sim.cot_j_per_m, "cot_mech": sim.cot_mech_j_per_m,
+                        "path_distance_m": sim.path_distance_m, "energy_mode": sim.energy_mode,
                         "energy_integral_wh": sim.energy_model_wh, "energy_board_wh": sim.energy_wh,
-                        "energy_mech_integral_wh": sim.mech_energy_wh, "cot_integral": sim.cot_j_per_m,
+                        "energy_mech_integral_wh": sim.mech_energy_wh, "cot_integral": sim.cot_integral_j_per_m,
+                        "cot_sampled": sim.cot_sampled_j_per_m,
                         "seconds": sim.seconds, "trips": [t.kind for t in sim.run.trips],
                         "implausible": sim.implausible, "base_height_m": sim.base_height_m},
             }
             row["diff_pct"] = {k: _pct(row["sim"][k], row["mjx"][k])
                                for k in ("distance_m", "energy_wh", "energy_mech_wh", "cot", "cot_mech")}
-            row["diff_pct"]["cot_integral"] = _pct(sim.cot_j_per_m, ev.cot)
+            row["diff_pct"]["cot_integral"] = _pct(sim.cot_integral_j_per_m, ev.cot)
             rows.append(row)
             if progress is not None:
                 progress(row)

@@ -31,6 +31,8 @@ from typing import Any
 
 import numpy as np
 
+from robot.measure import DEFAULT_ENERGY
+
 # The policy's training command bounds (Tab. VII): vx, vy in m/s, yaw rate in rad/s.
 COMMAND_BOUNDS: dict[str, tuple[float, float]] = {"vx": (-0.6, 0.6), "vy": (-0.8, 0.6), "yaw": (-1.0, 1.0)}
 COMMAND_FIELDS = ("vx", "vy", "yaw")
@@ -81,12 +83,31 @@ class Disturbances:
       push_interval_steps: a kick every this many control steps.
       observation_noise: add the training observation noise (0.065) to all but the design.
       spring_offset_noise: add the spring-offset noise re-drawn every 100 steps.
+      in_evaluation: apply them in `dogger evaluate` and `dogger robot sim` too. Selection always
+        applies them (Sec. III-C2); the default evaluates as the hardware was tested, unpushed, so
+        that the evaluation is comparable with Tab. XIII/XV and `robot sim` runs the same task.
     """
 
     kick_velocity_mps: float = 0.12
     push_interval_steps: int = 10
     observation_noise: bool = True
     spring_offset_noise: bool = True
+    in_evaluation: bool = False
+
+
+@dataclasses.dataclass(frozen=True)
+class Measure:
+    """How an episode becomes Δs and E (robot.measure; docs/selection.md "Distance and energy").
+
+    Attributes:
+      distance: "floor" (the route walked: the torso's track smoothed over 0.5 s) or "path" (raw
+        path length, sway included).
+      energy: "sampled" (Eq. 8: the power once per control step, the thesis's) or "integral" (Eq. 4
+        over every physics step).
+    """
+
+    distance: str = "floor"
+    energy: str = DEFAULT_ENERGY
 
 
 @dataclasses.dataclass(frozen=True)
@@ -103,6 +124,7 @@ class Task:
       segments, repeat: an explicit schedule, played once or repeated; or None.
       random_commands: a schedule drawn from the seed; or None.
       disturbances: pushes and noise.
+      measure: the distance and energy definitions.
       evaluation: the task that evaluates this task's designs after selection (a built-in name or a
         path), or None to evaluate on this task itself. The thesis selects for task 2 on a 300 s
         random-command episode and evaluates on a 2-minute sequence of 16 chosen commands.
@@ -121,6 +143,7 @@ class Task:
     random_commands: RandomCommands | None
     disturbances: Disturbances
     evaluation: str | None = None
+    measure: Measure = Measure()
     source: str = ""
 
     @property
@@ -300,6 +323,7 @@ class _Schema:
             "commands",
             "disturbances",
             "evaluation",
+            "measure",
         )
         self.table(data, (), top, required=("name", "episode_steps", "control_dt", "penalty", "commands"))
         steps = self.integer(data["episode_steps"], ("episode_steps",), 1)
@@ -318,6 +342,7 @@ class _Schema:
             random_commands=random_commands,
             disturbances=self.disturbances(data.get("disturbances", {})),
             evaluation=self.evaluation(data.get("evaluation")),
+            measure=self.measure(data.get("measure", {})),
             source=self.source,
         )
 
@@ -391,9 +416,24 @@ class _Schema:
             bounds.append((low, high))
         return RandomCommands(count=count, seed_offset=offset, bounds=tuple(bounds))  # type: ignore[arg-type]
 
+    def measure(self, data: Any) -> Measure:
+        from robot.measure import DISTANCE_MODES, ENERGY_MODES
+
+        path = ("measure",)
+        self.table(data, path, ("distance", "energy"))
+        default = Measure()
+        out = {}
+        for key, allowed in (("distance", DISTANCE_MODES), ("energy", ENERGY_MODES)):
+            value = data.get(key, getattr(default, key))
+            if value not in allowed:
+                raise self.fail(path + (key,), f"= {value!r} is not known; allowed: {', '.join(map(repr, allowed))}")
+            out[key] = value
+        return Measure(**out)
+
     def disturbances(self, data: Any) -> Disturbances:
         path = ("disturbances",)
-        fields = ("kick_velocity_mps", "push_interval_steps", "observation_noise", "spring_offset_noise")
+        fields = ("kick_velocity_mps", "push_interval_steps", "observation_noise", "spring_offset_noise",
+                  "in_evaluation")
         self.table(data, path, fields)
         default = Disturbances()
         return Disturbances(
@@ -413,4 +453,5 @@ class _Schema:
             spring_offset_noise=self.flag(
                 data.get("spring_offset_noise", default.spring_offset_noise), path + ("spring_offset_noise",)
             ),
+            in_evaluation=self.flag(data.get("in_evaluation", default.in_evaluation), path + ("in_evaluation",)),
         )

@@ -74,6 +74,7 @@ class MujocoPlant:
         self.energy_sampled_j = 0.0
         self.distance_m = 0.0
         self._last_xy = self.base_position()[:2].copy()
+        self.track = [self._last_xy.copy()]  # the torso's ground track, one row per step(dt) call
         self._tau = np.zeros(self.num_joints)
 
     # ----- set-up helpers ---------------------------------------------------------------------
@@ -157,6 +158,7 @@ class MujocoPlant:
         xy = self.base_position()[:2].copy()
         self.distance_m += float(np.linalg.norm(xy - self._last_xy))
         self._last_xy = xy
+        self.track.append(xy)
 
     def state(self) -> PlantState:
         d = self.data  # the present state (actuator_length/velocity are a timestep old after mj_step)

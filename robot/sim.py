@@ -19,6 +19,7 @@ from robot.commands import CommandSource
 from robot.deploy_config import DeployConfig
 from robot.driver import CyberGearBus
 from robot.emulator import EmulatedRobot
+from robot import measure
 from robot.energy import cost_of_transport
 from robot.imu import EmulatedImu
 from robot.plant import Plant
@@ -133,14 +134,18 @@ class SimReport:
     """
 
     seconds: float
-    distance_m: float
+    distance_m: float  # Δs by `distance_mode` (robot.measure: "floor", the route walked)
     energy_wh: float | None  # from the emulated power board, as measured on the robot
     energy_model_wh: float  # Eq. 2-4 integrated in the physics
     mech_energy_wh: float  # Eq. 4 integrated at every physics step
     mech_energy_sampled_wh: float  # Eq. 8: Eq. 4 at the end of each 20 ms period (as MJX sums it)
-    cot_j_per_m: float  # E_total (Eq. 4 integrated + P_system) / Δs: what the power board measures
-    cot_mech_j_per_m: float
-    cot_sampled_j_per_m: float  # (Eq. 8 sampled E_mech + P_system·T) / Δs: the MJX evaluation's accounting
+    cot_j_per_m: float  # the headline: (E_mech by `energy_mode` + P_system·T) / Δs, as `dogger evaluate`
+    cot_mech_j_per_m: float  # E_mech by `energy_mode` / Δs
+    cot_sampled_j_per_m: float  # (Eq. 8 sampled E_mech + P_system·T) / Δs
+    cot_integral_j_per_m: float  # (Eq. 4 integrated + P_system·T) / Δs: what a power board measures
+    path_distance_m: float  # the raw path length of the torso, sway included
+    energy_mode: str
+    distance_mode: str
     base_height_m: float
     stand_up_s: float
     commanded_m: float | None  # ∫|v_cmd| dt over the window (None: not a schedule)
@@ -154,19 +159,29 @@ class SimReport:
         return d
 
 
-def _window(before, after, power_wh: tuple[float | None, float | None], system_power_w: float) -> dict[str, Any]:
-    """Distance, energies and CoT between two `PlantMetrics`."""
+def _window(before, after, power_wh: tuple[float | None, float | None], system_power_w: float, *,
+            track=None, dt: float = 0.02, energy_mode: str = measure.ENERGY_MODES[0],
+            distance_mode: str = "floor") -> dict[str, Any]:
+    """Distance, energies and CoT between two `PlantMetrics`, by the definitions of robot.measure:
+    Δs from the torso's ground `track` over the window (one row per control period; without one, the
+    plant's path length), E_mech by `energy_mode`."""
     seconds = after.time_s - before.time_s
-    distance = after.distance_m - before.distance_m
+    path = after.distance_m - before.distance_m
+    distance = path
+    if track is not None and len(track) >= 2:
+        distance = measure.distance(track, dt, distance_mode)
     mech_j = after.mech_energy_j - before.mech_energy_j
     sampled_j = (after.mech_energy_sampled_j or 0.0) - (before.mech_energy_sampled_j or 0.0)
+    headline_j = sampled_j if measure.check_mode("energy", energy_mode, measure.ENERGY_MODES) == "sampled" else mech_j
     total_j = mech_j + system_power_w * seconds
     board = None if power_wh[1] is None else power_wh[1] - (power_wh[0] or 0.0)
-    return {"seconds": seconds, "distance_m": distance, "energy_wh": board, "energy_model_wh": total_j / 3600.0,
+    return {"seconds": seconds, "distance_m": distance, "path_distance_m": path, "energy_wh": board,
+            "energy_model_wh": total_j / 3600.0,
             "mech_energy_wh": mech_j / 3600.0, "mech_energy_sampled_wh": sampled_j / 3600.0,
-            "cot_j_per_m": cost_of_transport(total_j, distance),
+            "cot_j_per_m": cost_of_transport(headline_j + system_power_w * seconds, distance),
+            "cot_integral_j_per_m": cost_of_transport(total_j, distance),
             "cot_sampled_j_per_m": cost_of_transport(sampled_j + system_power_w * seconds, distance),
-            "cot_mech_j_per_m": cost_of_transport(mech_j, distance)}
+            "cot_mech_j_per_m": cost_of_transport(headline_j, distance)}
 
 
 def _commanded(commands: CommandSource, seconds: float, dt: float) -> float | None:
@@ -188,7 +203,8 @@ def _commanded(commands: CommandSource, seconds: float, dt: float) -> float | No
 
 def simulate(bundle: Bundle, commands: CommandSource, seconds: float | None = None, *,
              telemetry: Telemetry | None = None, plant: Plant | None = None,
-             model_path: Path | None = None) -> SimReport:
+             model_path: Path | None = None, energy_mode: str | None = None,
+             distance_mode: str = "floor") -> SimReport:
     """Run the bundle's policy in the real runtime against the MuJoCo model of its design.
 
     Args:
@@ -199,7 +215,13 @@ def simulate(bundle: Bundle, commands: CommandSource, seconds: float | None = No
       telemetry: where samples go.
       plant: the physics (default: MuJoCo on `model_path`).
       model_path: the MJCF (default: the bundle's model.file).
+      energy_mode, distance_mode: the headline's definitions (robot.measure; a task's `[measure]`;
+        default: the built-in tasks' energy accounting).
     """
+    if energy_mode is None:
+        from robot.measure import DEFAULT_ENERGY as energy_mode
+    measure.check_mode("energy", energy_mode, measure.ENERGY_MODES)
+    measure.check_mode("distance", distance_mode, measure.DISTANCE_MODES)
     config = bundle.config
     if plant is None:
         from robot.mujoco_plant import MujocoPlant
@@ -211,11 +233,13 @@ def simulate(bundle: Bundle, commands: CommandSource, seconds: float | None = No
     setup = build_emulated(config, plant, commands, telemetry=telemetry)
     stand_up = config.control.stand_up_s
     start = plant.metrics()
-    marks = {"policy": (start, 0.0)}
+    track = getattr(plant, "track", None)  # the torso's ground track per control period, if the plant keeps it
+    marks = {"policy": (start, 0.0, 0)}
 
     def mark() -> None:  # the policy takes over: the evaluation's window starts here
         power = setup.hardware.power
-        marks["policy"] = (plant.metrics(), None if power is None else power.energy.total_wh)
+        marks["policy"] = (plant.metrics(), None if power is None else power.energy.total_wh,
+                           0 if track is None else len(track) - 1)
 
     if stand_up > 0:
         setup.clock.at(setup.clock.now() + stand_up, mark)
@@ -227,12 +251,16 @@ def simulate(bundle: Bundle, commands: CommandSource, seconds: float | None = No
     finally:
         setup.close()
     system_w = config.energy.system_power_w
-    before, board_before = marks["policy"]
+    before, board_before, first = marks["policy"]
     if metrics.time_s < stand_up - 1e-9:  # the run ended inside the ramp: no policy window
         before, board_before = metrics, report.energy_wh
-    window = _window(before, metrics, (board_before, report.energy_wh), system_w)
-    whole = _window(start, metrics, (0.0, report.energy_wh), system_w)
-    commanded = _commanded(commands, window["seconds"], 1.0 / config.control.rate_hz)
+        first = None if track is None else len(track) - 1
+    period = 1.0 / config.control.rate_hz
+    modes = {"dt": period, "energy_mode": energy_mode, "distance_mode": distance_mode}
+    window = _window(before, metrics, (board_before, report.energy_wh), system_w,
+                     track=None if track is None else track[first:], **modes)
+    whole = _window(start, metrics, (0.0, report.energy_wh), system_w, track=track, **modes)
+    commanded = _commanded(commands, window["seconds"], period)
     from robot.plausibility import implausible
 
     fell = report.started and metrics.base_height_m < 0.5 * start.base_height_m
@@ -243,6 +271,8 @@ def simulate(bundle: Bundle, commands: CommandSource, seconds: float | None = No
         energy_model_wh=window["energy_model_wh"], mech_energy_wh=window["mech_energy_wh"],
         mech_energy_sampled_wh=window["mech_energy_sampled_wh"], cot_j_per_m=window["cot_j_per_m"],
         cot_mech_j_per_m=window["cot_mech_j_per_m"], cot_sampled_j_per_m=window["cot_sampled_j_per_m"],
+        cot_integral_j_per_m=window["cot_integral_j_per_m"], path_distance_m=window["path_distance_m"],
+        energy_mode=energy_mode, distance_mode=distance_mode,
         base_height_m=metrics.base_height_m,
         stand_up_s=min(stand_up, metrics.time_s), commanded_m=commanded, implausible=reasons,
         whole_run=whole, run=report,

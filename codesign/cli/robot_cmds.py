@@ -404,17 +404,23 @@ def sim(
             telemetry = Telemetry([FileSink(telemetry_file)], cfg.telemetry.rate_hz, cfg.telemetry.batch_s)
         if seconds is not None and not seconds > 0:
             fail(f"--seconds must be positive, got {seconds}")
-        report = simulate(b, commands, seconds, telemetry=telemetry, model_path=model_path)
+        modes = {} if task is None else {"energy_mode": task.measure.energy, "distance_mode": task.measure.distance}
+        report = simulate(b, commands, seconds, telemetry=telemetry, model_path=model_path, **modes)
     if as_json:
         typer.echo(json.dumps(report.to_dict(), indent=2, default=str))
     else:
-        console.print(f"simulated {report.seconds:.2f} s: distance {report.distance_m:.3f} m, "
+        console.print(f"simulated {report.seconds:.2f} s: distance {report.distance_m:.3f} m "
+                      f"({report.distance_mode}; raw path {report.path_distance_m:.3f} m), "
                       f"energy {_fmt(report.energy_wh, ' Wh', 4)} (power board), "
-                      f"{report.energy_model_wh:.4f} Wh (Eq. 2-4), mech {report.mech_energy_wh:.4f} Wh")
+                      f"E_mech {report.mech_energy_sampled_wh:.4f} Wh sampled (Eq. 8), "
+                      f"{report.mech_energy_wh:.4f} Wh integrated (Eq. 4)")
         cot, cot_mech = _fmt(report.cot_j_per_m, " J/m", 2), _fmt(report.cot_mech_j_per_m, " J/m", 2)
-        console.print(f"CoT {cot}, CoT_mech {cot_mech}, torso height at end {report.base_height_m:.3f} m")
-        console.print(f"CoT with E_mech sampled at the end of each period (Eq. 8, as the MJX evaluation sums "
-                      f"it): {_fmt(report.cot_sampled_j_per_m, ' J/m', 2)}")
+        console.print(f"CoT {cot}, CoT_mech {cot_mech} (energy {report.energy_mode}, as dogger evaluate), "
+                      f"torso height at end {report.base_height_m:.3f} m")
+        other = ("integrated over the physics steps (what the power board measures)"
+                 if report.energy_mode == "sampled" else "sampled once per period (Eq. 8)")
+        value = report.cot_integral_j_per_m if report.energy_mode == "sampled" else report.cot_sampled_j_per_m
+        console.print(f"CoT with E_mech {other}: {_fmt(value, ' J/m', 2)}")
         if report.stand_up_s > 0:
             w = report.whole_run
             console.print(f"(after the {report.stand_up_s:g} s stand-up; with it: {w['seconds']:.2f} s, "

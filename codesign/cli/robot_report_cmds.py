@@ -89,14 +89,17 @@ def hardware_row(samples: list[dict[str, Any]], *, stand_up_s: float, power_mode
     estimate = float(sum(math.hypot(c[0], c[1]) * d for c, d in zip(cmds, dt)))
     ds = estimate if distance_m is None else float(distance_m)
     energy = e_board if e_board is not None else e_model
+    # E_mech as the thesis computes it on the hardware (App. E): the board's E minus P_system·T; from
+    # the motors' telemetry (Eq. 4 at the log's rate) only when there is no board
+    e_mech_hw = e_board - power_model.system_power_w * seconds if e_board is not None else e_mech
     per = (lambda e: e / ds if ds > 0 else math.inf)
     trips = [s["reason"] for s in samples if s["state"] != "running" and s.get("reason")]
     return {"seconds": seconds, "samples": len(running), "rate_hz": len(running) / seconds if seconds else 0.0,
             "distance_m": ds, "distance_measured": distance_m is not None, "distance_estimate_m": estimate,
             "commanded_m": estimate,
             "energy_wh": energy / WH, "energy_board_wh": None if e_board is None else e_board / WH,
-            "energy_model_wh": e_model / WH, "energy_mech_wh": e_mech / WH,
-            "cot": per(energy), "cot_model": per(e_model), "cot_mech": per(e_mech),
+            "energy_model_wh": e_model / WH, "energy_mech_wh": e_mech_hw / WH, "energy_mech_telemetry_wh": e_mech / WH,
+            "cot": per(energy), "cot_model": per(e_model), "cot_mech": per(e_mech_hw),
             "trip": trips[0] if trips else None}
 
 

@@ -30,6 +30,7 @@ from geometry.spec import default_spec
 from mjcf_builder import names
 from mjcf_builder.fields import nominal_model
 from robot import observation as obs_lib
+from robot.energy import PowerModel
 from robot.spring import spring_feedforward
 
 SUBSTEPS = 5  # 5 × 4 ms = 20 ms: the 50 Hz policy
@@ -55,6 +56,14 @@ class EnvInfo:
     feet_pos: jax.Array  # (4, 3)
     step: jax.Array  # int32
     rng: jax.Array
+
+
+def power_terms(torque, joint_velocity, model: PowerModel = PowerModel()):
+    """Eq. 4's two terms summed over the motors, W: the winding loss Σ(τ/K_T)²·R and the back-EMF
+    term Σ K_v·τ·q̇/K_T (their sum is `robot.energy.motor_power`)."""
+    current = torque / model.torque_constant
+    return ((current * current).sum(-1) * model.resistance_ohm,
+            (current * joint_velocity).sum(-1) * model.velocity_constant)
 
 
 def stepping_model(m: mujoco.MjModel, config: EnvConfig) -> mujoco.MjModel:
@@ -179,7 +188,18 @@ class QuadrupedEnv:
         data = self._apply_push(data, step, k_push)
         data = data.replace(ctrl=self.motor_controls(data, info, action, model))
         step_fn = self._physics_step
-        data = jax.lax.fori_loop(0, SUBSTEPS, lambda _, d: step_fn(mx, d), data, unroll=SUBSTEP_UNROLL)
+        dadr = self._dadr
+
+        def substep(_, carry):
+            # Eq. 4's two terms at every physics step: the force of the step and the velocity it was
+            # computed from (the step's start), as the robot's plant integrates it (robot/mujoco_plant.py)
+            d, terms = carry
+            nd = step_fn(mx, d)
+            return nd, terms + jnp.stack(power_terms(nd.actuator_force, d.qvel[dadr]))
+
+        data, term_sums = jax.lax.fori_loop(0, SUBSTEPS, substep, (data, jnp.zeros(2, data.qvel.dtype)),
+                                            unroll=SUBSTEP_UNROLL)
+        copper_mean, emf_mean = term_sums[0] / SUBSTEPS, term_sums[1] / SUBSTEPS
 
         q = self._quantities(data, info, action, step)
         done = self._terminated(data, info)
@@ -203,13 +223,16 @@ class QuadrupedEnv:
             last_contact=q.contact, feet_pos=feet, step=step, rng=rng,
         )
         metrics = {k: v * self.dt for k, v in terms.items()}
-        metrics |= {"power_motor": REWARDS["torques"](q), "forward_velocity": q.local_lin_vel[0]}
+        metrics |= {"power_motor": REWARDS["torques"](q), "forward_velocity": q.local_lin_vel[0],
+                    "power_motor_mean": copper_mean + emf_mean, "power_copper_mean": copper_mean,
+                    "power_emf_mean": emf_mean}
         return State(obs=obs_lib.flat(info.history), reward=reward, done=done.astype(jnp.float32),
                      metrics=metrics, info=info, pipeline_state=data)
 
     # ----- pieces -------------------------------------------------------------------------------
     def _metric_keys(self) -> list[str]:
-        return list(REWARDS) + ["power_motor", "forward_velocity"]
+        return list(REWARDS) + ["power_motor", "forward_velocity", "power_motor_mean", "power_copper_mean",
+                                "power_emf_mean"]
 
     def sample_command(self, rng: jax.Array) -> jax.Array:
         c = self.config

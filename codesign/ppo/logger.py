@@ -26,6 +26,9 @@ log = logging.getLogger(__name__)
 _TAGS = {
     "reward/power_motor": "env/power_motor_W",  # Eq. 4: copper loss + back-EMF term of the 12 motors
     "reward/forward_velocity": "env/forward_velocity_m_per_s",
+    "reward/power_motor_mean": "env/power_motor_mean_W",  # Eq. 4 averaged over the control step's physics steps
+    "reward/power_copper_mean": "env/power_copper_mean_W",  # its winding-loss term
+    "reward/power_emf_mean": "env/power_emf_mean_W",  # its back-EMF term
     "episode/length": "episode/length_steps",
     "perf/steps_per_s": "perf/env_steps_per_s",
 }

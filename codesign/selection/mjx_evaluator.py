@@ -2,9 +2,10 @@
 
 All designs of a call see the same noise, pushes and commands (common random numbers, see
 codesign/rollout.py); the policy is deterministic; no domain randomisation (thesis Sec. III-C1:
-DR is not applied in design selection), but the task's disturbances are. CoT per Eq. 2-4 with the
-distance as the torso's path length in the ground plane. A design that falls or turns NaN is flagged
-and gets the task's penalty from the selection loop.
+DR is not applied in design selection), but the task's disturbances are (`disturbances=False`: not,
+as `dogger evaluate` runs a task whose `[disturbances] in_evaluation` is false). Δs, E and CoT by the
+task's `[measure]` definitions (robot.measure, the one place they are computed). A design that falls
+or turns NaN is flagged and gets the task's penalty from the selection loop.
 
 Padding (on by default off the CPU): the episode compiles once per batch size, and on a GPU an
 episode is latency-bound (FINDINGS.md: 20 designs cost 14.5 s, 100 cost 16.6 s), so a call smaller
@@ -23,8 +24,7 @@ import numpy as np
 from codesign.selection.evaluator import EvalResult
 from codesign.task import Task
 from robot.energy import P_SYSTEM_W
-
-WH = 3600.0
+from robot.measure import figures
 
 
 def pad_rows(designs: np.ndarray, size: int) -> np.ndarray:
@@ -38,7 +38,8 @@ class MjxEvaluator:
 
     last_episode = None
 
-    def __init__(self, policy: str | Path, task: Task, *, pad: bool | None = None, backend: str = "jax"):
+    def __init__(self, policy: str | Path, task: Task, *, pad: bool | None = None, backend: str = "jax",
+                 disturbances: bool = True):
         import jax
 
         from codesign.env.config import EnvConfig
@@ -48,11 +49,13 @@ class MjxEvaluator:
         self.task = task
         self.policy = load_policy(checkpoint_file(Path(policy)))
         d = task.disturbances
+        on = bool(disturbances)
+        self.disturbances = on
         self.config = EnvConfig(
-            domain_randomisation=False, payload_kg=task.payload_kg, kick_velocity=d.kick_velocity_mps,
+            domain_randomisation=False, payload_kg=task.payload_kg, kick_velocity=d.kick_velocity_mps if on else 0.0,
             push_interval_steps=d.push_interval_steps,
-            observation_noise=0.065 if d.observation_noise else 0.0,
-            spring_offset_noise_mm=1.0 if d.spring_offset_noise else 0.0, backend=backend,
+            observation_noise=0.065 if d.observation_noise and on else 0.0,
+            spring_offset_noise_mm=1.0 if d.spring_offset_noise and on else 0.0, backend=backend,
         )
         self._env = None
         self._size = None
@@ -88,14 +91,20 @@ class MjxEvaluator:
         return [self._result(ep, i) for i in range(len(designs))]
 
     def _result(self, ep, i: int) -> EvalResult:
-        distance = float(np.linalg.norm(np.diff(ep.xy[i], axis=0), axis=1).sum())
-        steps = ep.power_mech.shape[1]
-        e_mech = float(ep.power_mech[i].sum() * ep.dt)
-        e_total = e_mech + P_SYSTEM_W * steps * ep.dt
-        cot = e_total / distance if distance > 0 else float("inf")
-        return EvalResult(cot=cot, cot_mech=e_mech / distance if distance > 0 else float("inf"),
-                          distance=distance, energy_wh=e_total / WH, fell=bool(ep.fell[i]), nan=bool(ep.nan[i]),
-                          flags=("fell",) if ep.fell[i] else (), energy_mech_wh=e_mech / WH)
+        return episode_result(ep, i, self.task)
+
+
+def episode_result(ep, i: int, task: Task, *, energy: str | None = None, distance: str | None = None) -> EvalResult:
+    """Design `i` of an episode as an `EvalResult`, by the task's `[measure]` (or the given modes)."""
+    if ep.nan[i]:
+        return EvalResult(cot=float("inf"), cot_mech=float("inf"), distance=0.0, energy_wh=float("nan"),
+                          fell=bool(ep.fell[i]), nan=True, flags=("nan",))
+    f = figures(power_sampled_w=ep.power_mech[i], power_mean_w=ep.power_mech_mean[i], xy=ep.xy[i], dt=ep.dt,
+                system_power_w=P_SYSTEM_W, energy_mode=energy or task.measure.energy,
+                distance_mode=distance or task.measure.distance)
+    return EvalResult(cot=f.cot, cot_mech=f.cot_mech, distance=f.distance_m, energy_wh=f.energy_wh,
+                      fell=bool(ep.fell[i]), nan=False, flags=("fell",) if ep.fell[i] else (),
+                      energy_mech_wh=f.energy_mech_wh)
 
 
 def install(backend: str = "jax") -> None:
@@ -106,4 +115,4 @@ def install(backend: str = "jax") -> None:
     register_evaluator(DIRECTORY_SCHEME, lambda path, task: MjxEvaluator(path, task, backend=backend))
 
 
-__all__ = ["MjxEvaluator", "install"]
+__all__ = ["MjxEvaluator", "episode_result", "install"]

@@ -44,7 +44,7 @@ _UNITS = {
 
 
 class EnergyLike(Protocol):
-    """What a comparison needs of a result: `EvalResult` and `metrics.EpisodeEnergy` both fit."""
+    """What a comparison needs of a result: an `EvalResult` fits."""
 
     distance: float
     energy_wh: float
@@ -127,7 +127,7 @@ def comparison_table(
     """The rows of thesis Tab. XIV for some designs on one task.
 
     Args:
-      results_by_design: design label → its result (`EvalResult`, `EpisodeEnergy`, ...), in the
+      results_by_design: design label → its result (`EvalResult`, ...), in the
         column order wanted.
       baseline: the label every change is measured against.
       title: e.g. "Task 1, simulation".

@@ -48,13 +48,17 @@ class PaddedEvaluator:
         return self.run(designs, seed)[0]
 
 
-_CACHE: dict[tuple[str, str, int], PaddedEvaluator] = {}
+_CACHE: dict[tuple[str, str, int, bool], PaddedEvaluator] = {}
 
 
-def evaluator_for(checkpoint: Path, checkpoint_sha: str, task: Task, batch: int) -> PaddedEvaluator:
-    key = (checkpoint_sha, task.digest(), int(batch))
+def evaluator_for(checkpoint: Path, checkpoint_sha: str, task: Task, batch: int, *,
+                  disturbances: bool = True) -> PaddedEvaluator:
+    """The evaluator of (policy, task, batch): with the task's disturbances (selection) or without
+    (`disturbances=False`: an evaluation of a task whose `in_evaluation` is false)."""
+    key = (checkpoint_sha, task.digest(), int(batch), bool(disturbances))
     if key not in _CACHE:
-        _CACHE[key] = PaddedEvaluator(MjxEvaluator(Path(checkpoint), task, pad=False), batch)
+        _CACHE[key] = PaddedEvaluator(MjxEvaluator(Path(checkpoint), task, pad=False, disturbances=disturbances),
+                                      batch)
     return _CACHE[key]
 
 

@@ -103,10 +103,12 @@ class Context:
     def policy_tag(self) -> str:
         return f"sha256:{self.policy_info()['sha256'][:16]}"
 
-    def evaluator(self, task):
+    def evaluator(self, task, *, evaluation: bool = False):
+        """The task's evaluator: as selection runs it, or (`evaluation`) as `dogger evaluate` does."""
         from codesign.study.evaluators import evaluator_for
 
-        return evaluator_for(self.checkpoint(), self.policy_info()["sha256"], task, self.spec.batch)
+        on = task.disturbances.in_evaluation if evaluation else True
+        return evaluator_for(self.checkpoint(), self.policy_info()["sha256"], task, self.spec.batch, disturbances=on)
 
     def selected(self) -> dict[str, dict[str, Any]]:
         return {t.name: json.loads((self.root / "select" / f"{t.name}.json").read_text()) for t in self.tasks}
@@ -197,7 +199,7 @@ def stage_evaluate(ctx: Context, work: Path) -> dict[str, Any]:
         picks = [name] + [t.name for t in ctx.tasks if t.name != name]
         labels = [lab for lab, _ in spec.designs_to_compare] + [selected_label(p) for p in picks]
         vectors = [list(v) for _, v in spec.designs_to_compare] + [selected[p]["best_design"] for p in picks]
-        results, vel = ctx.evaluator(task).run(np.array(vectors), spec.seed)
+        results, vel = ctx.evaluator(task, evaluation=True).run(np.array(vectors), spec.seed)
         by_label = dict(zip(labels, results, strict=True))
         on = "" if task.name == name else f" on {task.name}"
         title = f"{name}: simulation{on}, seed {spec.seed}, {task.episode_steps} steps"

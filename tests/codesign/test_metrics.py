@@ -10,12 +10,9 @@ import pytest
 
 from codesign.metrics import (
     DEFAULT_POWER_MODEL,
-    EpisodeEnergy,
     MetricError,
     PowerModel,
     cost_of_transport,
-    episode_energy,
-    path_length,
     power,
 )
 
@@ -138,41 +135,3 @@ def test_cost_of_transport_refusals(kwargs, match):
     args.update(kwargs)
     with pytest.raises(MetricError, match=match):
         cost_of_transport(args["tau"], args["qvel"], args["dt"], args["distance_m"])
-
-
-def test_path_length_square_and_batch():
-    square = np.array([[0, 0], [1, 0], [1, 1], [0, 1], [0, 0]], dtype=float)
-    assert path_length(square) == pytest.approx(4.0)
-    batch = np.stack([square, 2 * square])
-    np.testing.assert_allclose(path_length(batch), [4.0, 8.0])
-
-
-def test_path_length_stride_filters_sway():
-    t = np.arange(0, 1001) * 0.02
-    xy = np.stack([0.5 * t, 0.01 * np.sin(2 * np.pi * 2.0 * t)], axis=1)  # 0.5 m/s, ±1 cm sway at 2 Hz
-    straight = 0.5 * t[-1]
-    assert path_length(xy) > straight * 1.01  # the sway adds 1.5 %
-    assert path_length(xy, stride=25) == pytest.approx(straight, rel=1e-3)
-
-
-@pytest.mark.parametrize(
-    "xy, match",
-    [(np.zeros((10, 3)), "shape"), (np.zeros(10), "shape"), (np.array([[0, 0], [np.nan, 0]]), "NaN")],
-)
-def test_path_length_refusals(xy, match):
-    with pytest.raises(MetricError, match=match):
-        path_length(xy)
-
-
-def test_episode_energy_units():
-    tau, qvel = _one_motor(100, 1.0, 0.0)
-    xy = np.stack([np.linspace(0, 1.0, 101), np.zeros(101)], axis=1)
-    e = episode_energy(tau, qvel, 0.02, xy)
-    assert isinstance(e, EpisodeEnergy)
-    e_mech = (1.0 / KT) ** 2 * R * 2.0
-    assert e.distance == pytest.approx(1.0)
-    assert e.duration == pytest.approx(2.0)
-    assert e.energy_mech_wh == pytest.approx(e_mech / 3600.0)
-    assert e.energy_wh == pytest.approx((e_mech + PSYS * 2.0) / 3600.0)
-    assert e.cot == pytest.approx(e.energy_wh * 3600.0 / e.distance)
-    assert e.cot_mech == pytest.approx(e_mech)

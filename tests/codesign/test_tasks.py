@@ -83,6 +83,38 @@ def test_task2_is_evaluated_on_16_chosen_commands_over_two_minutes():
     # every planar direction is asked for: forward, back, left, right
     assert c[:, 0].max() > 0 and c[:, 0].min() < 0 and c[:, 1].max() > 0 and c[:, 1].min() < 0
     assert e.evaluation is None and e.digest() != load_task("task2").digest()
+    # the route d1n walked on the robot (Tab. XV: 24.02 m), 0.20 m/s on average: the reconstruction's
+    # one fitted quantity is a distance the thesis states, not a CoT
+    route = float(np.hypot(c[:, 0], c[:, 1]).sum() * e.control_dt)
+    assert route == pytest.approx(24.0, abs=0.1)
+    assert {abs(s.yaw) for s in e.segments} == {0.0, 0.5}
+
+
+def test_tasks_measure_the_route_and_the_sampled_energy_and_evaluate_unpushed():
+    for name in ("task1", "task2", "task2_eval"):
+        t = load_task(name)
+        assert (t.measure.distance, t.measure.energy) == ("floor", "sampled")
+        assert t.disturbances.kick_velocity_mps == pytest.approx(0.12) and not t.disturbances.in_evaluation
+
+
+@pytest.mark.parametrize("table, line, allowed", [
+    ("[measure]", 'energy = "average"', "'sampled', 'integral'"),
+    ("[measure]", 'distance = "odometry"', "'floor', 'path'"),
+])
+def test_an_unknown_accounting_or_distance_mode_is_refused_with_the_allowed_values(tmp_path, table, line, allowed):
+    path = tmp_path / "mine.toml"
+    path.write_text(VALID + f"\n{table}\n{line}\n")
+    with pytest.raises(TaskError) as err:
+        load_task(path)
+    key = line.split(" ")[0]
+    assert f"measure.{key}" in str(err.value) and allowed in str(err.value) and "line" in str(err.value)
+
+
+def test_in_evaluation_must_be_a_flag(tmp_path):
+    path = tmp_path / "mine.toml"
+    path.write_text(VALID + "\n[disturbances]\nin_evaluation = 1\n")
+    with pytest.raises(TaskError, match=r"disturbances.in_evaluation.*true or false"):
+        load_task(path)
 
 
 def test_evaluation_must_name_a_task(tmp_path):

@@ -83,7 +83,11 @@ def test_simulate_reports_energy_consistently(make_bundle, kit):
     assert r.base_height_m > 0.17  # still standing
     assert r.energy_model_wh == pytest.approx(r.mech_energy_wh + 16.2 * 1.5 / 3600)
     assert r.energy_wh == pytest.approx(r.energy_model_wh, rel=0.03)  # the emulated power board agrees
-    assert r.cot_j_per_m == pytest.approx(r.energy_model_wh * 3600 / r.distance_m)
+    assert r.cot_integral_j_per_m == pytest.approx(r.energy_model_wh * 3600 / r.distance_m)
+    # the headline is the built-in tasks' accounting: Eq. 8, sampled once per control period
+    sampled_j = (r.mech_energy_sampled_wh * 3600 + 16.2 * 1.5)
+    assert r.energy_mode == "sampled" and r.cot_j_per_m == pytest.approx(sampled_j / r.distance_m)
+    assert r.distance_mode == "floor" and r.distance_m <= r.path_distance_m
     assert 0 < r.run.loop_ms_p50 <= r.run.loop_ms_p99
     assert len(sink.samples) == 38 and sink.samples[-1]["state"] == "running"
     assert sink.samples[10]["cmd"] == [0.3, 0.0, 0.0] and sink.samples[10]["voltage"] == pytest.approx(24.0)

@@ -3,8 +3,10 @@
 The path a user takes, with defaults only: `dogger bundle` of the shipped universal policy (default
 deploy.toml: the 2 s stand-up ramp included) for d1n and for a design outside the named ones, then
 `dogger robot sim BUNDLE --schedule TASK`, against the MJX evaluation of the same design, task and seed.
-The task is task 1's first 5 s (walking at 0.5 m/s) without its random disturbances, which only MJX
-has. Both designs are evaluated in batches of one, so the episode compiles once and `robot report`
+The task is task 1's first 5 s (walking at 0.5 m/s) as the file has it: its pushes and noise are
+for selection only (`[disturbances] in_evaluation = false`, the default), so `dogger evaluate` and
+`robot sim` both run it unpushed, and both measure Δs (the route walked) and E (Eq. 8, sampled) by
+robot.measure. Both designs are evaluated in batches of one, so the episode compiles once and `robot report`
 reuses it. Bundles are written with --no-meshes (visual meshes have no mass and no contacts) to
 keep the test cheap.
 """
@@ -48,12 +50,10 @@ def agreement(tmp_path_factory):
     root = tmp_path_factory.mktemp("agree")
     task_file = root / "task.toml"
     text = (Path(sa.__file__).parent / "tasks" / "task1.toml").read_text()
-    text = text.replace("episode_steps = 6000", f"episode_steps = {STEPS}")
-    head, _, _ = text.partition("[disturbances]")
-    task_file.write_text(head + "[disturbances]\nkick_velocity_mps = 0.0\nobservation_noise = false\n"
-                         "spring_offset_noise = false\n")
+    task_file.write_text(text.replace("episode_steps = 6000", f"episode_steps = {STEPS}"))
     task = load_task(task_file)  # what `robot report --task FILE` evaluates: one compile for both
-    assert task.disturbances == sa.NO_DISTURBANCES
+    assert task.disturbances.kick_velocity_mps > 0 and not task.disturbances.in_evaluation
+    assert (task.measure.distance, task.measure.energy) == ("floor", "sampled")
     out = {"task": task, "task_file": task_file, "designs": {}}
     for label, spec in (("d1n", "d1n"), ("outside", OUTSIDE)):
         bundle = root / f"bundle_{label}"
@@ -80,7 +80,11 @@ def test_a_dogger_bundle_walks_in_robot_sim_as_far_as_the_evaluation_says(agreem
     assert sim["implausible"] == [] and not ev.fell
     assert ev.distance > 2.0  # MJX walks it: 0.5 m/s for 5 s
     assert sim["distance_m"] == pytest.approx(ev.distance, rel=DISTANCE_TOL)
-    assert sim["cot_sampled_j_per_m"] == pytest.approx(ev.cot, rel=COT_TOL)
+    assert sim["path_distance_m"] >= sim["distance_m"]  # the raw path adds the sway
+    assert (sim["energy_mode"], sim["distance_mode"]) == ("sampled", "floor")
+    assert sim["cot_j_per_m"] == pytest.approx(ev.cot, rel=COT_TOL)  # the headlines, one definition
+    assert sim["cot_j_per_m"] == pytest.approx(sim["cot_sampled_j_per_m"])
+    assert sim["cot_integral_j_per_m"] > sim["cot_j_per_m"]  # the power board's integral is beside it
     assert 10.0 < sim["cot_j_per_m"] < 1000.0
 
 
@@ -97,7 +101,9 @@ def test_robot_report_gives_the_hardware_row_beside_the_evaluation(agreement):
     assert row["distance_estimate_m"] == pytest.approx(0.5 * STEPS * 0.02, rel=0.02)  # the commanded distance
     assert row["energy_board_wh"] == pytest.approx(sim["energy_wh"], rel=0.05)  # the power board's counter
     # E_mech from the motors' feedback at the 25 Hz telemetry rate, Eq. 8: the 50 Hz sampled figure
-    assert row["energy_mech_wh"] == pytest.approx(sim["mech_energy_sampled_wh"], rel=0.2)
+    assert row["energy_mech_telemetry_wh"] == pytest.approx(sim["mech_energy_sampled_wh"], rel=0.2)
+    # E_mech as the thesis computes it on the robot (App. E): the board's E minus P_system·T
+    assert row["energy_mech_wh"] == pytest.approx(row["energy_board_wh"] - 16.2 * row["seconds"] / 3600, rel=1e-6)
     assert row["cot"] == pytest.approx(row["energy_wh"] * 3600 / row["distance_m"])
     assert ev["steps"] == STEPS and ev["distance_m"] == pytest.approx(d["mjx"].distance)
     assert ev["cot"] == pytest.approx(d["mjx"].cot)
