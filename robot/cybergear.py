@@ -34,6 +34,7 @@ class CommType(enum.IntEnum):
     STOP = 4
     SET_ZERO = 6
     SET_CAN_ID = 7
+    READ_CONFIG = 9  # read a debugger-table entry 0x0000..0x302F; reverse-engineered [MK], not in the manual
     READ_PARAM = 17
     WRITE_PARAM = 18
     FAULT_REPORT = 21
@@ -145,7 +146,7 @@ ZEROS = bytes(8)
 
 def simple_request(comm_type: CommType, motor_id: int, host_id: int = DEFAULT_HOST_ID,
                    data: bytes = ZEROS) -> Frame:
-    """A host request whose data2 is the host id (types 0, 3, 4, 6, 17, 18, 22)."""
+    """A host request whose data2 is the host id (types 0, 3, 4, 6, 9, 17, 18, 22)."""
     check_motor_id(motor_id)
     check_host_id(host_id)
     return Frame(make_id(comm_type, host_id, motor_id), data)

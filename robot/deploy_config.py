@@ -71,6 +71,19 @@ class CanTable:
     reply_timeout_s: float = _key("float", 0.005)
     motor_sign: tuple[float, ...] = _key("floats", (1.0,) * N, n=N)  # joint = sign * motor + offset
     zero_offset: tuple[float, ...] = _key("floats", (0.0,) * N, n=N)  # joint angle at motor zero, rad
+    # The motors' own CAN timeout (debugger table 0x200C CAN_TIMEOUT), written and read back at start:
+    # a running motor that hears nothing for this long drops to reset mode by itself (host crashed, cable
+    # cut). 5 control periods: longer than any loop hiccup the runtime tolerates, short enough that a
+    # walking robot does not keep stepping on a stale target. 0: leave the motors' setting alone.
+    motor_timeout_s: float = _key("float", 0.1)
+    # Seconds per count of CAN_TIMEOUT. Not documented; python-cybergear assumes 1 ms [?] (docs/robot.md
+    # says how to measure it on a motor).
+    timeout_unit_s: float = _key("float", 0.001)
+
+    @property
+    def motor_timeout_counts(self) -> int:
+        """CAN_TIMEOUT to write: motor_timeout_s in counts of timeout_unit_s."""
+        return int(round(self.motor_timeout_s / self.timeout_unit_s))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -84,11 +97,51 @@ class CommandsTable:
 
 @dataclasses.dataclass(frozen=True)
 class SafetyTable:
+    """What trips the runtime into damping. Defaults and their sources: docs/robot.md (Trips)."""
+
     max_temperature_c: float = _key("float", 75.0)  # the firmware warns at 75, faults at 80
     imu_timeout_s: float = _key("float", 0.1)
     max_missed_replies: int = _key("int", 1)  # consecutive missed replies of one motor before damping
     # an intermittent motor: more than this fraction of one motor's last MISSED_WINDOW replies missed
     max_missed_fraction: float = _key("float", 0.1)
+    # Torso tilt from the IMU (angle between the torso's z axis and up). Training ends an episode when
+    # the body flips (thesis Sec. III-C1d, > 90°); the shipped policy walks within a few degrees.
+    max_tilt_deg: float = _key("float", 45.0)
+    # A fall: roll/pitch rate from the IMU gyro (yaw excluded), °/s.
+    max_tilt_rate_dps: float = _key("float", 180.0)
+    # A measured joint further than this outside action.lower/upper (the joint ranges; training ends an
+    # episode at a joint limit, thesis Sec. III-C1d), rad.
+    joint_range_margin_rad: float = _key("float", 0.1)
+    # Power board: battery current and power. The thesis's 2 Ah Li-ion drill battery (Sec. IV-A): 10 C
+    # = 20 A continuous, the usual rating of a 2 Ah power-tool pack [?]; 20 A at the motors' 24 V.
+    max_current_a: float = _key("float", 20.0)
+    max_power_w: float = _key("float", 480.0)
+    power_over_s: float = _key("float", 0.1)  # over a limit on consecutive readings this long trips
+    # Tracking: |q_des sent − q measured| of one joint above this for tracking_error_s trips.
+    max_tracking_error_rad: float = _key("float", 0.5)
+    tracking_error_s: float = _key("float", 0.5)
+    # After a trip `robot run` damps this long, then stops every motor (type 4) and exits.
+    damping_s: float = _key("float", 1.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainedTable:
+    """What the bundle's policy was trained with (written by `codesign.bundle.deploy_params_from_spec`):
+    per joint the range of Kp and Kd it saw (Tab. V: nominal + U(kp_offset), nominal + U(kd_offset)),
+    the torque limit, control rate, action scale, q_des bounds (joint ranges) and spring gain.
+    `robot check`/`run` refuse settings outside it (robot.trained)."""
+
+    kp_low: tuple[float, ...] = _key("floats", n=N)
+    kp_high: tuple[float, ...] = _key("floats", n=N)
+    kd_low: tuple[float, ...] = _key("floats", n=N)
+    kd_high: tuple[float, ...] = _key("floats", n=N)
+    torque_limit: float = _key("float")
+    rate_hz: float = _key("float")
+    action_scale: tuple[float, ...] = _key("floats", n=N)
+    action_lower: tuple[float, ...] = _key("floats", n=N)
+    action_upper: tuple[float, ...] = _key("floats", n=N)
+    spring_gain: float = _key("float")
+    source: str = _key("str", "")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -135,6 +188,7 @@ _TABLES: dict[str, type] = {
     "design": DesignTable, "action": ActionTable, "control": ControlTable, "spring": SpringTable,
     "can": CanTable, "commands": CommandsTable, "safety": SafetyTable, "telemetry": TelemetryTable,
     "power_board": PowerBoardTable, "imu": ImuTable, "model": ModelTable, "energy": EnergyTable,
+    "trained": TrainedTable,
 }
 _REQUIRED_TABLES = ("design", "observation", "action", "control")
 
@@ -226,6 +280,7 @@ class DeployConfig:
     imu: ImuTable = ImuTable()
     model: ModelTable = ModelTable()
     energy: EnergyTable = EnergyTable()
+    trained: TrainedTable | None = None  # absent in bundles written before it existed
     format: str = BUNDLE_FORMAT
 
     @classmethod
@@ -263,7 +318,8 @@ class DeployConfig:
         out: dict[str, Any] = {"format": self.format, "observation": self.observation.to_dict()}
         for name in _TABLES:
             table = getattr(self, name)
-            out[name] = {f.name: _plain(getattr(table, f.name)) for f in dataclasses.fields(table)}
+            if table is not None:
+                out[name] = {f.name: _plain(getattr(table, f.name)) for f in dataclasses.fields(table)}
         return out
 
     def to_toml(self) -> str:
@@ -330,8 +386,11 @@ def _check(c: DeployConfig) -> None:
     k = c.control
     if not 1.0 <= k.rate_hz <= 1000.0:
         bad(f"control.rate_hz = {k.rate_hz} outside 1..1000")
-    if any(not 0 <= v <= r.kp_max for v in k.kp) or any(not 0 <= v <= r.kd_max for v in k.kd):
-        bad(f"control.kp must lie in 0..{r.kp_max}, control.kd in 0..{r.kd_max}")
+    for name, values, top in (("kp", k.kp, r.kp_max), ("kd", k.kd, r.kd_max)):
+        for i, v in enumerate(values):
+            if not 0 <= v <= top:
+                bad(f"control.{name}[{i}] = {v:g} ({ACTUATOR_NAMES[i]}) outside 0..{top:g}, the range the motor "
+                    f"protocol carries")
     if not 0 < k.damping_kd <= r.kd_max:
         bad(f"control.damping_kd = {k.damping_kd} must lie in (0, {r.kd_max}]")
     if not 0 < k.torque_limit <= r.torque:
@@ -351,11 +410,42 @@ def _check(c: DeployConfig) -> None:
     positive = {"can.reply_timeout_s": c.can.reply_timeout_s, "commands.timeout_s": c.commands.timeout_s,
                 "safety.imu_timeout_s": c.safety.imu_timeout_s, "telemetry.rate_hz": c.telemetry.rate_hz,
                 "telemetry.batch_s": c.telemetry.batch_s, "spring.c_s": c.spring.c_s}
+    if not 0.0 <= c.safety.max_missed_fraction < 1.0:
+        bad(f"safety.max_missed_fraction = {c.safety.max_missed_fraction} must lie in [0, 1)")
+    sf = c.safety
+    positive.update({"safety.max_tilt_deg": sf.max_tilt_deg, "safety.max_tilt_rate_dps": sf.max_tilt_rate_dps,
+                     "safety.max_current_a": sf.max_current_a, "safety.max_power_w": sf.max_power_w,
+                     "safety.max_tracking_error_rad": sf.max_tracking_error_rad,
+                     "safety.max_temperature_c": sf.max_temperature_c})
     for name, value in positive.items():
         if value <= 0:
             bad(f"{name} = {value} must be positive")
-    if not 0.0 <= c.safety.max_missed_fraction < 1.0:
-        bad(f"safety.max_missed_fraction = {c.safety.max_missed_fraction} must lie in [0, 1)")
+    non_negative = {"safety.joint_range_margin_rad": sf.joint_range_margin_rad,
+                    "safety.power_over_s": sf.power_over_s, "safety.tracking_error_s": sf.tracking_error_s,
+                    "safety.damping_s": sf.damping_s, "can.motor_timeout_s": c.can.motor_timeout_s}
+    for name, value in non_negative.items():
+        if value < 0:
+            bad(f"{name} = {value} must be >= 0")
+    if sf.max_tilt_deg > 180:
+        bad(f"safety.max_tilt_deg = {sf.max_tilt_deg} must be at most 180")
+    if c.can.timeout_unit_s <= 0:
+        bad(f"can.timeout_unit_s = {c.can.timeout_unit_s} must be positive")
+    if c.can.motor_timeout_s > 0:
+        periods = 2.0 / k.rate_hz
+        counts = c.can.motor_timeout_counts
+        if c.can.motor_timeout_s < periods - 1e-12:
+            bad(f"can.motor_timeout_s = {c.can.motor_timeout_s:g} must be 0 (off) or at least two control "
+                f"periods ({periods:g} s): a motor would stop between the runtime's frames")
+        if not 1 <= counts <= 100_000:
+            bad(f"can.motor_timeout_s = {c.can.motor_timeout_s:g} is {counts} counts of can.timeout_unit_s = "
+                f"{c.can.timeout_unit_s:g} s; CAN_TIMEOUT takes 1..100000")
+    t = c.trained
+    if t is not None:
+        for low, high in (("kp_low", "kp_high"), ("kd_low", "kd_high"), ("action_lower", "action_upper")):
+            lo, hi = getattr(t, low), getattr(t, high)
+            for i in range(N):
+                if not lo[i] <= hi[i]:
+                    bad(f"trained.{low}[{i}] = {lo[i]:g} must not exceed trained.{high}[{i}] = {hi[i]:g}")
     try:
         c.command_bounds
     except ValueError as exc:

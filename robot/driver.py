@@ -212,6 +212,25 @@ class CyberGearBus:
         frame = cgp.encode_write_param(motor_id, cgp.param(name), value, self.host_id)
         return cg.decode_feedback(self.request(frame, motor_id, cg.CommType.FEEDBACK), self.ranges)
 
+    def write_config(self, motor_id: int, name: str | int, value: float | int) -> cg.Feedback:
+        """Type 18 write of a debugger-table entry (0x20xx, RAM); the motor answers with type-2 feedback.
+        Some firmware ignores these writes [GR]: read the value back with `read_config`."""
+        frame = cgp.encode_write_param(motor_id, cgp.config_param(name), value, self.host_id)
+        return cg.decode_feedback(self.request(frame, motor_id, cg.CommType.FEEDBACK), self.ranges)
+
+    def read_config(self, motor_id: int, name: str | int) -> float | int:
+        """Type 9 read of a debugger-table entry (reverse-engineered [MK], HARDWARE.md §1.2)."""
+        p = cgp.config_param(name)
+        reply = self.request(cgp.encode_read_config(motor_id, p, self.host_id), motor_id, cg.CommType.READ_CONFIG)
+        try:
+            _motor, index, value = cgp.decode_config_reply(reply)
+        except ValueError as exc:
+            raise MotorFault(f"{self.name}: motor {motor_id}: {exc}", motor_id=motor_id) from None
+        if index != p.index:
+            raise MotorFault(
+                f"{self.name}: motor {motor_id} answered entry {index:#06x} for {p.index:#06x}", motor_id=motor_id)
+        return value
+
     def device_uid(self, motor_id: int) -> bytes:
         """Type 0: the 64-bit MCU UID (also a harmless "are you there" probe)."""
         reply = self.request(cg.encode_get_id(motor_id, self.host_id), motor_id, cg.CommType.GET_ID)

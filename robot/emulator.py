@@ -10,12 +10,22 @@ As strict as a motor, and it never dies: a frame a motor would not act on (a sta
 error or FD frame, a frame with DLC < 8, an unknown type, an out-of-range parameter value, an
 unknown parameter, a type 7 to an out-of-range or taken id) gets no reply or changes nothing, is
 counted in `invalid_frames`/`refused_writes`, and the next request is answered as usual; a serving
-thread never exits on a frame or a bus error, only on `stop()`. The one exception to DLC 8 is the
-type-0 id probe, answered at any DLC (third-party drivers send it with DLC 1). Replies go to the host id the request carried in bits
-15..8 (type 1 carries the torque there, so its reply goes to `host_id`, the CAN_MASTER); type 20
-stops the motor like type 4. Both are unconfirmed firmware behaviour (docs/robot.md, firmware notes).
+thread never exits on a frame or a bus error, only on `stop()`. Every type-18 write is answered with
+type-2 feedback (the manual's reply), also a refused one and one to an unknown index. The one exception
+to DLC 8 is the type-0 id probe, answered at any DLC (third-party drivers send it with DLC 1). Replies
+go to the host id the request carried in bits 15..8 (type 1 carries the torque there, so its reply goes
+to `host_id`, the CAN_MASTER); type 20 stops the motor like type 4. Both are unconfirmed firmware
+behaviour (docs/robot.md, firmware notes). Each motor has a fixed 64-bit MCU UID that does not change
+with its CAN id.
 
-Physics advances only in `advance(dt)` (driven by a simulated clock), so a run is reproducible;
+The firmware's own protections are modelled: the debugger-table CAN_TIMEOUT (0x200C, read with type 9,
+written with type 18): a running motor that hears no frame addressed to it for that long drops to
+reset mode by itself, its command dropped; and the winding temperature, heated by the copper loss
+(τ/K_T)²·R through a first-order thermal model (`THERMAL_*` below), reported in type 2 and setting the
+over-temperature fault bit at motorOverTemp (80 °C).
+
+Physics (and the CAN timeout and temperatures) advance only in `advance(dt)` (driven by a simulated
+clock), so a run is reproducible;
 replies use the state at the moment the request is handled. Each bus is served by its own thread
 (`start`/`stop`), or synchronously with `process_pending` in low-level tests.
 """
@@ -23,6 +33,7 @@ replies use the state at the moment the request is handled. Each bus is served b
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import logging
 import math
 import threading
@@ -33,7 +44,7 @@ import numpy as np
 
 from robot import cybergear as cg
 from robot import cybergear_params as cgp
-from robot.plant import JointTargets, Plant
+from robot.plant import AMBIENT_C, JointTargets, Plant
 
 log = logging.getLogger(__name__)
 
@@ -42,17 +53,39 @@ EMERGENCY_STOP = 20  # reverse-engineered type 20 [GR], handled like type 4 (unc
 # The manual sends DLC 8 always; only the type-0 id probe is answered at any DLC (third-party drivers
 # send it with DLC 1, and a probe changes nothing).
 _PAYLOAD_BYTES = {int(t): 8 for t in (cg.CommType.OPERATION, cg.CommType.ENABLE, cg.CommType.STOP,
-                                      cg.CommType.SET_ZERO, cg.CommType.SET_CAN_ID, cg.CommType.READ_PARAM,
-                                      cg.CommType.WRITE_PARAM, cg.CommType.SET_BITRATE, EMERGENCY_STOP)}
+                                      cg.CommType.SET_ZERO, cg.CommType.SET_CAN_ID, cg.CommType.READ_CONFIG,
+                                      cg.CommType.READ_PARAM, cg.CommType.WRITE_PARAM, cg.CommType.SET_BITRATE,
+                                      EMERGENCY_STOP)}
 _PAYLOAD_BYTES[int(cg.CommType.GET_ID)] = 0
 _RUN_MODES = (0, 1, 2, 3, 4, 7)  # 4 (return to zero) and 7 (quick move) per [GR] only
-OVER_TEMP_LIMIT_C = 80.0  # firmware default motorOverTemp
+OVER_TEMP_LIMIT_C = 80.0  # firmware default motorOverTemp (800 = 80.0 °C)
+# CAN_TIMEOUT (0x200C) counts in units the manual does not give: python-cybergear's set_watchdog_timeout
+# takes milliseconds [GR] (unconfirmed there: its writes had no effect). The emulator follows it; the
+# runtime's deploy.toml can.timeout_unit_s must match the motor's (docs/robot.md: how to measure it).
+CAN_TIMEOUT_UNIT_S = 0.001
+# Motor thermal model, first order: C·dT/dt = P − (T − T_ambient)/R_th, P = (τ/K_T)²·R (copper loss of
+# Eq. 4). Datasheet (HARDWARE.md §2, manual §1.3.15: 25 °C ambient, winding limit 120 °C): rated 4 N·m
+# continuous gives R_th = 95 K / ((4/0.87)²·0.45 W) = 10 K/W; 12 N·m for 28 s then gives τ = 238 s.
+# One pole through those two points reaches the limit sooner than the datasheet's overload curve at
+# every torque between (8 N·m: 68 s instead of 160 s), so it errs on the hot side.
+THERMAL_RESISTANCE_K_PER_W = 10.0
+THERMAL_TIME_CONSTANT_S = 240.0
+TORQUE_CONSTANT = 0.87  # N·m/A rms
+LINE_RESISTANCE_OHM = 0.45
 _DAMPING_KP = 1e-6
 _DEFAULT_PARAMS = {
     "run_mode": 0, "iq_ref": 0.0, "spd_ref": 0.0, "limit_torque": 12.0, "cur_kp": 0.125, "cur_ki": 0.0158,
     "cur_filt_gain": 0.1, "loc_ref": 0.0, "limit_spd": 2.0, "limit_cur": 23.0, "mechPos": 0.0, "iqf": 0.0,
     "mechVel": 0.0, "VBUS": 24.0, "rotation": 0, "loc_kp": 30.0, "spd_kp": 1.0, "spd_ki": 0.002,
 }
+# debugger-table entries kept in the motor's flash (manual §3.3.3 defaults); CAN_ID is the motor id
+_DEFAULT_CONFIG = {"CAN_MASTER": 0, "CAN_TIMEOUT": 0, "motorOverTemp": 800, "overTempTime": 20000}
+
+
+def fixed_uid(joint: int) -> bytes:
+    """A 64-bit MCU UID for the emulated motor at `joint` (actuator order): fixed by which motor it is,
+    never by its CAN id, like a real MCU's (the same in every emulated robot)."""
+    return hashlib.blake2b(f"dogger-emulated-cybergear/{joint}".encode(), digest_size=8).digest()
 
 
 @dataclasses.dataclass
@@ -78,10 +111,20 @@ class EmulatedMotor:
     enable_fault_bits: int = 0  # injected: the motor refuses to enter run mode with these status bits
     frozen_params: set = dataclasses.field(default_factory=set)  # injected: writes to these are ignored
     drop_every: int = 0  # injected: every n-th request gets no reply (an intermittent motor)
+    uid: bytes = bytes(8)  # the MCU's, fixed (see `fixed_uid`)
+    config: dict = dataclasses.field(default_factory=lambda: dict(_DEFAULT_CONFIG))  # debugger table
+    last_heard: float = 0.0  # sim time of the last frame addressed to it that it acted on
+    timed_out_at: float | None = None  # sim time its own CAN timeout dropped it to reset mode
+    temperature_c: float = AMBIENT_C  # the thermal model's winding temperature
 
     @property
-    def uid(self) -> bytes:
-        return bytes([0xC6, 0xB0, 0x00, self.leg, self.joint, 0x10, 0x20, self.motor_id])
+    def can_timeout_s(self) -> float:
+        """CAN_TIMEOUT in seconds (0: off), at `CAN_TIMEOUT_UNIT_S` per count."""
+        return float(self.config["CAN_TIMEOUT"]) * CAN_TIMEOUT_UNIT_S
+
+    @property
+    def over_temp_limit_c(self) -> float:
+        return float(self.config["motorOverTemp"]) / 10.0
 
     @property
     def enabled(self) -> bool:
@@ -99,11 +142,16 @@ class EmulatedRobot:
       ranges: field ranges (position range per firmware).
       signs: per joint, +1/-1 mounting direction (joint = sign·motor + offset).
       offsets: per joint, joint angle at motor zero, rad.
+      ambient_c: ambient (and starting) temperature of the thermal model, °C.
+      can_timeout: CAN_TIMEOUT in every motor's flash (as set with the Xiaomi debugger), counts.
+      ignore_config_writes: type-18 writes to debugger-table entries are answered but have no effect,
+        as [GR] found on its motors (HARDWARE.md §1.5).
     """
 
     def __init__(self, plant: Plant, channels: Sequence[str], motor_ids: Sequence[Sequence[int]], *,
                  host_id: int = cg.DEFAULT_HOST_ID, ranges: cg.Ranges = cg.DEFAULT_RANGES,
-                 signs: Sequence[float] | None = None, offsets: Sequence[float] | None = None) -> None:
+                 signs: Sequence[float] | None = None, offsets: Sequence[float] | None = None,
+                 ambient_c: float = AMBIENT_C, can_timeout: int = 0, ignore_config_writes: bool = False) -> None:
         if len(channels) != len(motor_ids):
             raise ValueError(f"{len(channels)} channels but {len(motor_ids)} motor-id lists")
         n = sum(len(ids) for ids in motor_ids)
@@ -123,10 +171,15 @@ class EmulatedRobot:
             row = []
             for j, m in enumerate(ids):
                 cg.check_motor_id(m)
-                row.append(EmulatedMotor(m, leg, index, float(signs[index]), float(offsets[index])))
+                motor = EmulatedMotor(m, leg, index, float(signs[index]), float(offsets[index]),
+                                      uid=fixed_uid(index), temperature_c=float(ambient_c))
+                motor.config["CAN_TIMEOUT"] = int(can_timeout)
+                row.append(motor)
                 index += 1
             self.motors.append(row)
         self.buses = [can.Bus(interface="virtual", channel=ch, receive_own_messages=False) for ch in channels]
+        self.ambient_c = float(ambient_c)
+        self.ignore_config_writes = ignore_config_writes
         self.invalid_frames = 0
         self.refused_writes = 0
         self.handler_errors = 0
@@ -236,6 +289,11 @@ class EmulatedRobot:
         with self._lock:
             self.motor(motor_id, leg).temperature_override_c = celsius
 
+    def set_winding_temperature(self, motor_id: int, celsius: float, leg: int | None = None) -> None:
+        """Set the thermal model's state (a motor still hot from an earlier run); it heats on from there."""
+        with self._lock:
+            self.motor(motor_id, leg).temperature_c = float(celsius)
+
     def send_fault_report(self, motor_id: int, fault_word: int, leg: int | None = None) -> None:
         """An unsolicited type-21 frame from the motor (motor id in bits 15..8, dest the host)."""
         m = self.motor(motor_id, leg)
@@ -258,11 +316,35 @@ class EmulatedRobot:
         return t
 
     def advance(self, dt: float) -> None:
-        """Step the plant by `dt` seconds of simulated time under the latched commands."""
+        """Step the plant by `dt` seconds of simulated time under the latched commands.
+
+        First each running motor whose CAN timeout has passed since the last frame it heard drops to
+        reset mode (the frames of a control period arrive at its start, so with a timeout that is a
+        whole number of periods this is the moment it expires; otherwise up to `dt` later). Then the
+        plant steps, and the motors' winding temperatures follow the copper loss of their torque.
+        """
         with self._lock:
+            self._check_can_timeouts()
             self.plant.apply(self.joint_targets())
             self.plant.step(dt)
             self.time += dt
+            self._heat(np.abs(self.plant.state().torque), dt)
+
+    def _check_can_timeouts(self) -> None:
+        for m in self.all_motors():
+            limit = m.can_timeout_s
+            if m.enabled and limit > 0 and self.time - m.last_heard >= limit - 1e-9:
+                m.mode, m.command, m.timed_out_at = cg.Mode.RESET, None, self.time
+                log.warning("emulator: motor %d heard nothing for %.3f s (CAN_TIMEOUT %d): reset mode",
+                            m.motor_id, self.time - m.last_heard, m.config["CAN_TIMEOUT"])
+
+    def _heat(self, torque: np.ndarray, dt: float) -> None:
+        """Exact step of the first-order thermal model over `dt` at constant copper loss."""
+        decay = math.exp(-dt / THERMAL_TIME_CONSTANT_S)
+        for m in self.all_motors():
+            loss = (float(torque[m.joint]) / TORQUE_CONSTANT) ** 2 * LINE_RESISTANCE_OHM
+            steady = self.ambient_c + THERMAL_RESISTANCE_K_PER_W * loss
+            m.temperature_c = steady + (m.temperature_c - steady) * decay
 
     # ----- protocol --------------------------------------------------------------------------
     def _send(self, leg: int, frame: cg.Frame) -> None:
@@ -275,9 +357,9 @@ class EmulatedRobot:
     def _feedback(self, m: EmulatedMotor, host_id: int | None = None) -> cg.Frame:
         st = self.plant.state()
         i = m.joint
-        temp = float(st.temperature_c[i]) if m.temperature_override_c is None else m.temperature_override_c
+        temp = m.temperature_c if m.temperature_override_c is None else m.temperature_override_c
         faults = (m.injected_faults | m.enable_fault_bits
-                  | (cg.FAULT_OVER_TEMP if temp >= OVER_TEMP_LIMIT_C else 0))
+                  | (cg.FAULT_OVER_TEMP if temp >= m.over_temp_limit_c else 0))
         fb = cg.Feedback(
             motor_id=m.motor_id, host_id=self.host_id if host_id is None else host_id, mode=int(m.mode),
             faults=cg.FaultFlags.from_bits(faults),
@@ -312,7 +394,8 @@ class EmulatedRobot:
                 return  # not addressed to a motor on this bus
             m.frames_received += 1
             if m.silent or (m.drop_every and m.frames_received % m.drop_every == 0):
-                return
+                return  # a motor that lost its bus hears nothing
+            m.last_heard = self.time
             # replies go to the host id of the request (bits 15..8); type 1 carries torque there
             host = self.host_id if comm_type == cg.CommType.OPERATION else data2 & 0xFF
             if host == cg.UID_REPLY_DEST:
@@ -339,7 +422,7 @@ class EmulatedRobot:
             if frame.data[0] == 1:
                 st = self.plant.state()
                 m.zero = (st.q[m.joint] - m.offset) / m.sign
-        elif comm_type in (cg.CommType.READ_PARAM, cg.CommType.WRITE_PARAM):
+        elif comm_type in (cg.CommType.READ_PARAM, cg.CommType.WRITE_PARAM, cg.CommType.READ_CONFIG):
             return self._param(m, comm_type, frame, host)
         elif comm_type == cg.CommType.SET_CAN_ID:
             new_id = (frame.arbitration_id >> 16) & 0xFF
@@ -369,13 +452,26 @@ class EmulatedRobot:
 
     def _param(self, m: EmulatedMotor, comm_type: int, frame: cg.Frame, host: int) -> cg.Frame | None:
         _host, _motor, index, raw = cgp.decode_param_request(frame)
-        p = cgp.PARAMS_BY_INDEX.get(index)
-        if p is None:
-            self.invalid_frames += 1
-            log.info("emulator: motor %d: unknown parameter %#06x, no reply", m.motor_id, index)
-            return None
+        if comm_type == cg.CommType.READ_CONFIG:
+            p = cgp.CONFIG_PARAMS_BY_INDEX.get(index)
+            if p is None:  # a string, or an entry not modelled here
+                self.invalid_frames += 1
+                log.info("emulator: motor %d: debugger entry %#06x not modelled, no reply", m.motor_id, index)
+                return None
+            return cgp.encode_config_reply(m.motor_id, host, p, self._config_value(m, p))
         if comm_type == cg.CommType.READ_PARAM:
+            p = cgp.PARAMS_BY_INDEX.get(index)
+            if p is None:  # type 17 is documented for the 0x70xx table only
+                self.invalid_frames += 1
+                log.info("emulator: motor %d: unknown parameter %#06x, no reply", m.motor_id, index)
+                return None
             return cgp.encode_param_reply(m.motor_id, host, p, self._param_value(m, p))
+        p = cgp.PARAMS_BY_INDEX.get(index) or cgp.CONFIG_PARAMS_BY_INDEX.get(index)
+        if p is None:  # the manual answers type 18 with type 2; nothing to change
+            self.refused_writes += 1
+            log.info("emulator: motor %d: write to unknown parameter %#06x refused", m.motor_id, index)
+            return self._feedback(m, host)
+        config = p.index in cgp.CONFIG_PARAMS_BY_INDEX
         value = p.unpack(raw)
         why = None
         if not p.writable:
@@ -390,12 +486,17 @@ class EmulatedRobot:
             why = f"outside [{p.low}, {p.high}]"
         elif p.name in m.frozen_params:
             why = "ignored (injected)"
+        elif config and self.ignore_config_writes:
+            why = "ignored (debugger-table writes have no effect on this firmware [GR])"
         if why is None:
-            m.params[p.name] = value
+            (m.config if config else m.params)[p.name] = value
         else:
             self.refused_writes += 1
             log.info("emulator: motor %d: write %s = %r refused: %s", m.motor_id, p.name, value, why)
         return self._feedback(m, host)
+
+    def _config_value(self, m: EmulatedMotor, p: cgp.Param) -> float | int:
+        return m.motor_id if p.name == "CAN_ID" else m.config[p.name]
 
     def _param_value(self, m: EmulatedMotor, p: cgp.Param) -> float | int:
         st = self.plant.state()

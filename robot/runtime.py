@@ -4,8 +4,13 @@ Each period: re-send the last command to every motor (the protocol is request/re
 fresh feedback is read), read the IMU (gravity, yaw rate) and the velocity command, build the
 observation with `robot.observation`, run the policy, set q_des = clip(standing + scale·action),
 τ_ff = spring feed-forward of the measured pose, and send the operation-control frames. Telemetry and
-the power board are sampled at 25 Hz. Any fault (see `robot.safety`) switches to damping in the same
+the power board are sampled at 25 Hz. Each period the state is checked (`robot.safety.StateMonitor`:
+tilt, fall, joint range, board power, tracking error). Any fault switches to damping in the same
 period. Frames go out on all four buses before replies are collected.
+
+Before anything is enabled every motor is configured and each setting read back: its own torque limit
+(limit_torque) and its own CAN timeout (CAN_TIMEOUT), so that a motor the host stops talking to drops to
+reset mode by itself. The report names every motor's last known mode at exit.
 
 Joint and motor coordinates: joint = sign·motor + offset (deploy.toml can.motor_sign/zero_offset).
 """
@@ -63,6 +68,16 @@ class RunReport:
     missed_replies: dict[str, int] = dataclasses.field(default_factory=dict)  # "FL:can0 motor 2" -> count
     can: dict[str, dict[str, int]] = dataclasses.field(default_factory=dict)  # bus -> error/dropped counts
     torque_limit_nm: list[float] | None = None  # limit_torque read back from each motor at start
+    can_timeout_counts: list[int] | None = None  # CAN_TIMEOUT read back from each motor at start
+    can_timeout_s: float = 0.0  # what those counts mean (deploy.toml can.motor_timeout_s; 0: not set)
+    # "FL (FL:can0) motor 1" -> {"mode": reset|run|calibration|unknown, "t": time of its last reply,
+    # "stop_answered": whether it answered the last stop}
+    motors: dict[str, dict[str, object]] = dataclasses.field(default_factory=dict)
+    peaks: dict[str, float] = dataclasses.field(default_factory=dict)  # closest approach to each trip
+
+    def motors_not_stopped(self) -> list[str]:
+        """The motors not known to be in reset mode at exit."""
+        return [k for k, v in self.motors.items() if v["mode"] != "reset"]
 
     def to_dict(self) -> dict[str, object]:
         d = dataclasses.asdict(self)
@@ -87,6 +102,8 @@ class Runtime:
         self.config, self.policy, self.hw, self.clock = config, policy, hw, clock
         self.period = 1.0 / config.control.rate_hz
         self.safety = sf.Safety(config.safety)
+        self.monitor = sf.StateMonitor(self.safety, config.safety, config.action.lower, config.action.upper,
+                                       ob.ACTUATOR_NAMES)
         a, c = config.action, config.can
         self.standing = np.array(a.standing_pose)
         self.scale, self.lower, self.upper = np.array(a.scale), np.array(a.lower), np.array(a.upper)
@@ -103,6 +120,7 @@ class Runtime:
         self.history: np.ndarray | None = None
         self.command = VelocityCommand()
         self.gravity = np.array([0.0, 0.0, -1.0])
+        self.gyro = np.zeros(3)
         self.yaw_rate = 0.0
         self.started = False
         self.t_start: float | None = None
@@ -114,6 +132,13 @@ class Runtime:
         self._last_cmds: list[dict[int, cg.OperationCommand]] = [{} for _ in hw.legs]
         self.missed = np.zeros(ob.NUM_JOINTS, dtype=int)  # missed replies per joint (actuator order)
         self.torque_limit_read: list[float] | None = None
+        self.can_timeout_read: list[int] | None = None
+        self.mode = np.full(ob.NUM_JOINTS, -1)  # last mode each motor reported (-1: never heard)
+        self.mode_t = np.full(ob.NUM_JOINTS, np.nan)
+        self.stop_answered = np.zeros(ob.NUM_JOINTS, dtype=bool)
+        self.target: np.ndarray | None = None  # joint positions the last tracking commands aimed at
+        self._power_polled = False
+        self._power_sample = None
 
     # ----- coordinates ------------------------------------------------------------------------
     def _joint(self, leg: int, k: int) -> int:
@@ -130,6 +155,7 @@ class Runtime:
         s = self.sign[i]
         self.q[i] = s * fb.position + self.offset[i]
         self.qd[i], self.tau[i], self.temperature[i] = s * fb.velocity, s * fb.torque, fb.temperature_c
+        self.mode[i], self.mode_t[i] = fb.mode, self.clock.now()
 
     # ----- start-up -------------------------------------------------------------------------
     def start(self) -> bool:
@@ -139,13 +165,14 @@ class Runtime:
         or False after tripping when enabling fails.
         """
         now = self.clock.now()
-        if not self._all_motors_answer(now) or not self._set_torque_limits(now):
+        if not self._all_motors_answer(now) or not self._configure_motors(now):
             self._damp(now)  # nothing is enabled yet
             return False
         if not self._enable_all(now):
             return False  # _enable_all stopped every motor
         self.q_start = self.q.copy()
         self._last_cmds = self._hold(self.q)  # hold the present pose until the first period
+        self.target = self.q.copy()
         self.started, self.t_start = True, now
         start = getattr(self.hw.commands, "start", None)
         if callable(start):  # a schedule's time counts from when the policy takes over
@@ -166,28 +193,47 @@ class Runtime:
             self.safety.trip(now, sf.MOTOR_MISMATCH, "bundle motor ids do not answer: " + ", ".join(missing))
         return not missing
 
-    def _set_torque_limits(self, now: float) -> bool:
-        """Write control.torque_limit to every motor's own limit_torque parameter (type 18, RAM) and
-        read it back (type 17), before anything is enabled; a motor that keeps another value trips
-        `motor_config`."""
+    def _configure_motors(self, now: float) -> bool:
+        """Before anything is enabled: write control.torque_limit to every motor's limit_torque (type 18,
+        RAM) and read it back (type 17); write can.motor_timeout_s as CAN_TIMEOUT (type 18) and read it
+        back (type 9). A motor that keeps another value trips `motor_config`."""
         limit = float(self.config.control.torque_limit)
+        c = self.config.can
+        counts = c.motor_timeout_counts if c.motor_timeout_s > 0 else None
+        if counts is None:
+            log.warning("can.motor_timeout_s = 0: the motors' own CAN timeout is left as it is; a motor that "
+                        "loses its bus keeps its last command")
         read: list[float] = []
+        timeouts: list[int] = []
         kinds = {MotorFault: sf.MOTOR_FAULT, MotorTimeout: sf.MISSING_FEEDBACK, BusError: sf.CAN_ERROR}
         for leg, bus in enumerate(self.hw.legs):
             for m in bus.motor_ids:
                 where = f"{LEG_NAMES[leg]} ({bus.name}) motor {m}"
+                step = "limit_torque"
                 try:
-                    bus.write_param(m, "limit_torque", limit)
+                    self._store_feedback(leg, bus.write_param(m, "limit_torque", limit))
                     value = float(bus.read_param(m, "limit_torque"))
+                    if counts is not None:
+                        step = "CAN_TIMEOUT"
+                        self._store_feedback(leg, bus.write_config(m, "CAN_TIMEOUT", counts))
+                        timeouts.append(int(bus.read_config(m, "CAN_TIMEOUT")))
                 except (MotorFault, MotorTimeout, BusError) as exc:
-                    self.safety.trip(now, kinds[type(exc)], f"setting limit_torque of {where}: {exc}")
+                    self.safety.trip(now, kinds[type(exc)], f"setting {step} of {where}: {exc}")
                     return False
                 if not abs(value - limit) <= 1e-3:
                     self.safety.trip(now, sf.MOTOR_CONFIG, f"{where} reads back limit_torque {value:g} N·m "
                                      f"after {limit:g} N·m was written")
                     return False
+                if counts is not None and timeouts[-1] != counts:
+                    self.safety.trip(now, sf.MOTOR_CONFIG, (
+                        f"{where} reads back CAN_TIMEOUT {timeouts[-1]} after {counts} was written "
+                        f"(can.motor_timeout_s {c.motor_timeout_s:g} s at can.timeout_unit_s {c.timeout_unit_s:g} s); "
+                        f"some firmware ignores type-18 writes to the 0x20xx table: set CAN_TIMEOUT = {counts} "
+                        "with the Xiaomi debugger, or set can.motor_timeout_s = 0 to run without it"))
+                    return False
                 read.append(value)
         self.torque_limit_read = read
+        self.can_timeout_read = timeouts if counts is not None else None
         return True
 
     def _enable_all(self, now: float) -> bool:
@@ -199,7 +245,7 @@ class Runtime:
             for leg, bus in enumerate(self.hw.legs):
                 for m in bus.motor_ids:
                     where = f"{LEG_NAMES[leg]} ({bus.name}) motor {m}"
-                    bus.stop(m, clear_faults=True)
+                    self._store_feedback(leg, bus.stop(m, clear_faults=True))
                     self._store_feedback(leg, bus.enable(m))
         except (MotorFault, MotorTimeout, BusError) as exc:
             self.safety.trip(now, kinds[type(exc)], f"enabling {where} failed: {exc}; stopping every motor")
@@ -208,13 +254,21 @@ class Runtime:
         return True
 
     def _stop_all(self) -> None:
-        """Type 4 to every motor; failures are logged, never raised."""
-        for bus in self.hw.legs:
-            for m in bus.motor_ids:
+        """Type 4 to every motor; the reply's mode is recorded. Failures are logged, never raised."""
+        c = self.config.can
+        for leg, bus in enumerate(self.hw.legs):
+            for k, m in enumerate(bus.motor_ids):
+                i = self._joint(leg, k)
                 try:
-                    bus.stop(m)
+                    self._store_feedback(leg, bus.stop(m))
+                    self.stop_answered[i] = True
                 except (MotorTimeout, MotorFault, BusError) as exc:
-                    log.warning("stop %s motor %d: %s", bus.name, m, exc)
+                    self.stop_answered[i] = False
+                    last = _mode_name(self.mode[i])
+                    fallback = (f"its own CAN timeout ({c.motor_timeout_s:g} s, read back at start) stops it"
+                                if self.can_timeout_read is not None else
+                                "no motor-side CAN timeout was set: it may still be enabled")
+                    log.warning("stop %s motor %d: %s; last known mode %s; %s", bus.name, m, exc, last, fallback)
 
     def _hold(self, q: np.ndarray) -> list[dict[int, cg.OperationCommand]]:
         """Commands that hold joint positions `q` with the bundle's gains and no feed-forward."""
@@ -276,12 +330,25 @@ class Runtime:
             if not (np.all(np.isfinite(quat)) and np.all(np.isfinite(gyro))) or np.linalg.norm(quat) < 0.5:
                 raise ImuError(f"IMU returned non-finite or degenerate data {quat}, {gyro}")
             self.gravity, self.yaw_rate = ob.gravity_in_body(np, quat), float(gyro[2])
+            self.gyro = gyro
+            self.monitor.imu(now, self.gravity, gyro)
         except ImuError as exc:
             self.safety.trip(now, sf.IMU_LOST, str(exc))
         try:
             self.command = self.hw.commands.current(now)
         except CommandLost as exc:
             self.safety.trip(now, sf.COMMAND_LOST, str(exc))
+        power = self._poll_power(now)
+        if power is not None:
+            self.monitor.power(now, power.current_a, power.voltage_v)
+
+    def _check_state(self, now: float) -> None:
+        """The joints' range and tracking, on this period's fresh feedback."""
+        self.monitor.joints(now, self.q)
+        if self.target is not None and not self.safety.tripped:
+            self.monitor.tracking(now, self.q, self.target)
+        self.monitor.peaks["temperature_c"] = max(self.monitor.peaks.get("temperature_c", 0.0),
+                                                  float(self.temperature.max()))
 
     def _decide(self, now: float) -> None:
         command = np.array(self.command.as_tuple())
@@ -335,24 +402,35 @@ class Runtime:
         """One control period."""
         now = self.clock.now()
         wall = time.perf_counter()
+        self._power_polled, self._power_sample = False, None
         if not self.safety.tripped:
             self._exchange(now, self._last_cmds)  # fresh feedback
         if not self.safety.tripped:
             self._sense(now)
+        if not self.safety.tripped:
+            self._check_state(now)
         if not self.safety.tripped:
             self._decide(now)
         if not self.safety.tripped:
             cmds = self._commands()
             self._exchange(now, cmds)
             self._last_cmds = cmds
+            self.target = self.q_des.copy()
         if self.safety.tripped:
             self._damp(now)
         self.ticks += 1
         self.loop_ms.append((time.perf_counter() - wall) * 1e3)
         self._record(now)
 
+    def _poll_power(self, now: float):
+        """`_read_power` once per period (in `_sense`, or in `_record` after a trip)."""
+        if not self._power_polled:
+            self._power_polled, self._power_sample = True, self._read_power(now)
+        return self._power_sample
+
     def _read_power(self, now: float):
-        """Query the power board at the telemetry rate; failures are logged (energy is not a safety input)."""
+        """Query the power board at the telemetry rate; a failed read is logged (the board is optional:
+        energy and the board_power trip need it)."""
         if self.hw.power is None or (self._next_power is not None and now < self._next_power - 1e-9):
             return None
         base = now if self._next_power is None else self._next_power
@@ -364,7 +442,7 @@ class Runtime:
             return None
 
     def _record(self, now: float) -> None:
-        power = self._read_power(now)
+        power = self._poll_power(now)
         tel = self.hw.telemetry
         if tel is None or not tel.wants_sample(now):
             return
@@ -381,7 +459,7 @@ class Runtime:
             "voltage": None if power is None else power.voltage_v,
             "current": None if power is None else power.current_a,
             "loop_ms": round(self.loop_ms[-1], 3) if self.loop_ms else None,
-            "missed": self.missed.tolist(),
+            "missed": self.missed.tolist(), "mode": self.mode.tolist(),
             "error_frames": sum(b.error_frames for b in self.hw.legs),
             "dropped_frames": sum(b.dropped_frames for b in self.hw.legs),
         })
@@ -394,6 +472,7 @@ class Runtime:
         if not self.started and not self.safety.tripped and not self.start():
             return self.report(0.0)
         t0 = next_t = self.clock.now()
+        damped_enough = False
         try:
             while True:
                 self.clock.sleep_until(next_t)
@@ -405,7 +484,8 @@ class Runtime:
                 if not self.safety.tripped and self.hw.commands.finished(now):
                     break
                 reason = self.safety.reason
-                if reason and stop_after_trip_s is not None and now - reason.time >= stop_after_trip_s:
+                if reason and stop_after_trip_s is not None and now - reason.time >= stop_after_trip_s - 1e-9:
+                    damped_enough = True
                     break
                 self.tick()
                 next_t += self.period
@@ -415,7 +495,7 @@ class Runtime:
         finally:
             duration = self.clock.now() - t0
             if shutdown:
-                self.shutdown()
+                self.shutdown(damp_s=0.0 if damped_enough else 1.0)
         return self.report(duration)
 
     def shutdown(self, damp_s: float = 1.0) -> None:
@@ -442,4 +522,21 @@ class Runtime:
                             if self.missed[self._joint(leg, k)]},
             can={bus.name: dict(getattr(bus, "counters", {})) for bus in self.hw.legs},
             torque_limit_nm=self.torque_limit_read,
+            can_timeout_counts=self.can_timeout_read,
+            can_timeout_s=self.config.can.motor_timeout_s if self.can_timeout_read is not None else 0.0,
+            motors={f"{LEG_NAMES[leg]} ({bus.name}) motor {m}": {
+                "mode": _mode_name(self.mode[i]),
+                "t": None if np.isnan(self.mode_t[i]) else round(float(self.mode_t[i]), 4),
+                "stop_answered": bool(self.stop_answered[i])}
+                for leg, bus in enumerate(self.hw.legs) for k, m in enumerate(bus.motor_ids)
+                for i in [self._joint(leg, k)]},
+            peaks={k: round(float(v), 4) for k, v in self.monitor.peaks.items() if np.isfinite(v)},
         )
+
+
+def _mode_name(mode: int) -> str:
+    """A type-2 mode as a word; -1 (never heard) is unknown."""
+    try:
+        return cg.Mode(int(mode)).name.lower()
+    except ValueError:
+        return "unknown"
