@@ -238,13 +238,54 @@ def write_bundle(policy_arrays: Mapping[str, Any], design_vector: Any, deploy_pa
     return out
 
 
-def deploy_params_from_spec(design: Any, spec: Any = None) -> dict[str, Any]:
+TRAINED_RATE_HZ = 50.0  # the policy runs at 50 Hz (codesign.task: control_dt 0.02)
+KD_FLOOR = 0.05  # the env keeps a randomised Kd at or above this (codesign/env/quadruped.py `_randomise`)
+
+
+def trained_table(kp: Any, kd: Any, lower: Any, upper: Any, torque_limit: float, env: Any = None, *,
+                  action_scale: Any = None, spring_gain: float = 1.0) -> dict[str, Any]:
+    """deploy.toml [trained]: what a policy trained with these nominal settings saw. Kp and Kd per
+    joint span the env's Tab. V randomisation around the nominal (kp + U(kp_offset), max(kd +
+    U(kd_offset), 0.05)); the torque limit, rate, action scale, q_des bounds and spring gain are the
+    training's. `robot check`/`run` refuse settings outside it (robot.trained).
+
+    Args:
+      kp, kd, lower, upper: nominal gains and the joint ranges, 12 values each, actuator order.
+      torque_limit: the actuators' force range in training, N·m.
+      env: the training's codesign.env.config.EnvConfig (default: the thesis's, which the shipped policy
+        was trained with).
+      action_scale: 12 values (default: the env's action_scale per leg).
+      spring_gain: the feed-forward gain of training (1: the policy never sees the spring).
+    """
+    from codesign.env.config import EnvConfig
+
+    env = EnvConfig() if env is None else env
+    kp, kd = np.asarray(kp, float), np.asarray(kd, float)
+    scale = list(env.action_scale) * 4 if action_scale is None else list(action_scale)
+    off_p, off_d = env.kp_offset, env.kd_offset
+    if not env.domain_randomisation:
+        off_p = off_d = (0.0, 0.0)
+    return {
+        "kp_low": [round(float(v), 9) for v in kp + off_p[0]], "kp_high": [round(float(v), 9) for v in kp + off_p[1]],
+        "kd_low": [round(float(v), 9) for v in np.maximum(kd + off_d[0], KD_FLOOR)],
+        "kd_high": [round(float(v), 9) for v in np.maximum(kd + off_d[1], KD_FLOOR)],
+        "torque_limit": float(torque_limit), "rate_hz": TRAINED_RATE_HZ,
+        "action_scale": [float(v) for v in scale], "action_lower": [float(v) for v in lower],
+        "action_upper": [float(v) for v in upper], "spring_gain": float(spring_gain),
+        "source": (f"Tab. V: Kp nominal + U{tuple(off_p)}, Kd nominal + U{tuple(off_d)} (>= {KD_FLOOR}) "
+                   "around the robot spec's [actuator] gains; codesign.bundle.trained_table"),
+    }
+
+
+def deploy_params_from_spec(design: Any, spec: Any = None, env: Any = None) -> dict[str, Any]:
     """deploy.toml tables for `design` from the robot spec: standing pose (geometry kinematics), PD
-    gains, action scales, joint ranges as q_des bounds, spring and power constants.
+    gains, action scales, joint ranges as q_des bounds, spring and power constants, and [trained]: what
+    the policy saw in training (`trained_table`).
 
     Args:
       design: a geometry.Design.
       spec: a geometry RobotSpec (default: the package's robot_spec.toml).
+      env: the policy's training EnvConfig, for its Kp/Kd randomisation (default: the thesis's).
     """
     from geometry.kinematics import LegLengths, standing_pose
     from geometry.spec import default_spec
@@ -254,11 +295,15 @@ def deploy_params_from_spec(design: Any, spec: Any = None) -> dict[str, Any]:
     per_leg = [0.0, float(pose.hip_pitch), float(pose.knee_motor)]
     ranges = [spec.joint_ranges[j] for j in ("hip_abduction", "hip_pitch", "knee_motor")]
     act = spec.actuator
+    action = {"standing_pose": per_leg * 4, "scale": [float(s) for s in act["action_scale"]] * 4,
+              "lower": [float(r[0]) for r in ranges] * 4, "upper": [float(r[1]) for r in ranges] * 4}
+    control = {"kp": [float(v) for v in act["kp"]] * 4, "kd": [float(v) for v in act["kd"]] * 4,
+               "torque_limit": float(act["peak_torque"])}
     return {
-        "action": {"standing_pose": per_leg * 4, "scale": [float(s) for s in act["action_scale"]] * 4,
-                   "lower": [float(r[0]) for r in ranges] * 4, "upper": [float(r[1]) for r in ranges] * 4},
-        "control": {"kp": [float(v) for v in act["kp"]] * 4, "kd": [float(v) for v in act["kd"]] * 4,
-                    "torque_limit": float(act["peak_torque"])},
+        "action": action,
+        "control": control,
+        "trained": trained_table(control["kp"], control["kd"], action["lower"], action["upper"],
+                                 control["torque_limit"], env),
         "spring": {"c_s": float(spec.spring_stiffness)},
         "energy": {"resistance_ohm": float(act["winding_resistance"]),
                    "torque_constant": float(act["torque_constant"]),

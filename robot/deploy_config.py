@@ -107,8 +107,12 @@ class SafetyTable:
     # Torso tilt from the IMU (angle between the torso's z axis and up). Training ends an episode when
     # the body flips (thesis Sec. III-C1d, > 90°); the shipped policy walks within a few degrees.
     max_tilt_deg: float = _key("float", 45.0)
-    # A fall: roll/pitch rate from the IMU gyro (yaw excluded), °/s.
-    max_tilt_rate_dps: float = _key("float", 180.0)
+    # A fall: tilted more than fall_tilt_deg and still rolling/pitching faster than max_tilt_rate_dps
+    # (IMU gyro, yaw excluded). A torso toppling over a foot from 10° passes 20° at ≈130°/s (h = 0.23 m);
+    # the shipped policy walking (robot sim, d1n, task1) stays under 5° while contacts bring brief rate
+    # peaks of ≈110°/s, so neither limit alone would do.
+    fall_tilt_deg: float = _key("float", 20.0)
+    max_tilt_rate_dps: float = _key("float", 90.0)
     # A measured joint further than this outside action.lower/upper (the joint ranges; training ends an
     # episode at a joint limit, thesis Sec. III-C1d), rad.
     joint_range_margin_rad: float = _key("float", 0.1)
@@ -414,6 +418,7 @@ def _check(c: DeployConfig) -> None:
         bad(f"safety.max_missed_fraction = {c.safety.max_missed_fraction} must lie in [0, 1)")
     sf = c.safety
     positive.update({"safety.max_tilt_deg": sf.max_tilt_deg, "safety.max_tilt_rate_dps": sf.max_tilt_rate_dps,
+                     "safety.fall_tilt_deg": sf.fall_tilt_deg,
                      "safety.max_current_a": sf.max_current_a, "safety.max_power_w": sf.max_power_w,
                      "safety.max_tracking_error_rad": sf.max_tracking_error_rad,
                      "safety.max_temperature_c": sf.max_temperature_c})

@@ -158,7 +158,8 @@ class StateMonitor:
                                         "current_a": 0.0, "power_w": 0.0}
 
     def imu(self, now: float, gravity_body: np.ndarray, gyro: np.ndarray) -> None:
-        """Tilt beyond max_tilt_deg, or a roll/pitch rate beyond max_tilt_rate_dps (a fall)."""
+        """Tilt beyond max_tilt_deg; or a fall: tilt beyond fall_tilt_deg while the roll/pitch rate is
+        beyond max_tilt_rate_dps."""
         c = self.config
         tilt = tilt_deg(gravity_body)
         rate = math.degrees(float(np.hypot(gyro[0], gyro[1])))
@@ -167,9 +168,10 @@ class StateMonitor:
         if tilt > c.max_tilt_deg:
             self.safety.trip(now, TILT, f"torso tilted {tilt:.1f}° from upright (limit safety.max_tilt_deg "
                              f"{c.max_tilt_deg:g}°)")
-        elif rate > c.max_tilt_rate_dps:
-            self.safety.trip(now, FALL, f"torso rolling/pitching at {rate:.0f}°/s: falling (limit "
-                             f"safety.max_tilt_rate_dps {c.max_tilt_rate_dps:g}°/s)")
+        elif tilt > c.fall_tilt_deg and rate > c.max_tilt_rate_dps:
+            self.safety.trip(now, FALL, f"falling: torso {tilt:.1f}° from upright and rolling/pitching at "
+                             f"{rate:.0f}°/s (limits safety.fall_tilt_deg {c.fall_tilt_deg:g}°, max_tilt_rate_dps "
+                             f"{c.max_tilt_rate_dps:g}°/s)")
 
     def joints(self, now: float, q: np.ndarray) -> None:
         """A measured joint more than joint_range_margin_rad outside its range."""

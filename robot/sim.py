@@ -224,6 +224,7 @@ def simulate(bundle: Bundle, commands: CommandSource, seconds: float | None = No
         report = runtime.run(seconds, stop_after_trip_s=0.5, shutdown=False)
         metrics = plant.metrics()
         runtime.shutdown(damp_s=0.0)
+        report.motors = runtime.report(report.duration_s).motors  # the modes the stops brought back
     finally:
         setup.close()
     system_w = config.energy.system_power_w

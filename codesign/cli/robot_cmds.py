@@ -24,6 +24,27 @@ _CAN_HELP = "four channels FL,FR,RL,RR, e.g. can0,can1,can2,can3"
 _SCHEDULE_HELP = _h("velocity commands: a TOML [[schedule]] file (t, vx, vy, yaw), a task file "
                     "(codesign/tasks/*.toml) or a built-in task name (task1, task2)")
 _LEGS_FILE_HELP = "the legs record (default $DOGGER_LEGS_FILE, else ~/.config/dogger/legs.toml)"
+_UNTRAINED_HELP = ("run with gains or limits outside what the policy was trained with (deploy.toml [trained]), "
+                   "on purpose")
+
+
+def _untrained_line(cfg) -> str | None:
+    """None when every setting is one the policy was trained with, else the one-line description."""
+    from robot.trained import describe, untrained_settings
+
+    found = untrained_settings(cfg)
+    return None if found == [] else describe(found)
+
+
+def _judge_training(cfg, accept: bool, command: str) -> None:
+    """Refuse (exit 2) settings outside the policy's training unless `accept`; then say so on stderr."""
+    line = _untrained_line(cfg)
+    if line is None:
+        return
+    if not accept:
+        fail(f"{line}; `robot {command}` refuses them: fix deploy.toml (re-run `dogger bundle`) or pass "
+             "--accept-untrained-gains")
+    err_console.print(f"[yellow]warning:[/] --accept-untrained-gains: {_h(line)}")
 
 
 def _load(bundle: Path):
@@ -49,15 +70,19 @@ def _probe_table(bundle_cfg, legs) -> int:
     from robot.errors import MotorFault, MotorTimeout
 
     limit = float(bundle_cfg.control.torque_limit)
+    c = bundle_cfg.can
+    counts = c.motor_timeout_counts if c.motor_timeout_s > 0 else None
+    timeout_col = (f"CAN_TIMEOUT (run sets {counts} = {c.motor_timeout_s:g} s)" if counts is not None
+                   else "CAN_TIMEOUT (run leaves it)")
     table = Table(title="motors")
     for col in ("leg", "bus", "motor id", "answers", "mechPos (rad)", "joint (rad)",
-                f"limit_torque (N·m; run sets {limit:g})"):
+                f"limit_torque (N·m; run sets {limit:g})", timeout_col):
         table.add_column(col)
     missing = 0
     for leg, bus in enumerate(legs):
         for k, (m, ok) in enumerate(bus.probe().items()):
             missing += not ok
-            pos = joint = torque = "n/a"
+            pos = joint = torque = timeout = "n/a"
             if ok:
                 try:
                     raw = float(bus.read_param(m, "mechPos"))
@@ -66,10 +91,12 @@ def _probe_table(bundle_cfg, legs) -> int:
                     joint = f"{bundle_cfg.can.motor_sign[i] * raw + bundle_cfg.can.zero_offset[i]:+.4f}"
                     value = float(bus.read_param(m, "limit_torque"))
                     torque = f"{value:g}" if abs(value - limit) <= 1e-3 else f"[yellow]{value:g}[/]"
+                    now = int(bus.read_config(m, "CAN_TIMEOUT"))
+                    timeout = f"{now}" if counts is None or now == counts else f"[yellow]{now}[/]"
                 except (MotorTimeout, MotorFault):
                     pass
             answer = "[green]yes[/]" if ok else "[red]NO[/]"
-            table.add_row(LEG_NAMES[leg], bus.name, str(m), answer, pos, joint, torque)
+            table.add_row(LEG_NAMES[leg], bus.name, str(m), answer, pos, joint, torque, timeout)
     console.print(table)
     return missing
 
@@ -80,8 +107,10 @@ def check(
     interface: str = typer.Option("socketcan", help="python-can interface of --can"),
     emulate: bool = typer.Option(False, "--emulate", help="probe emulated motors (virtual CAN) instead"),
     legs_file: Optional[Path] = typer.Option(None, "--legs-file", help=_LEGS_FILE_HELP),
+    accept_untrained: bool = typer.Option(False, "--accept-untrained-gains", help=_UNTRAINED_HELP),
 ) -> None:
-    """Verify a bundle (checksums, deploy.toml, ONNX vs layout) and that its motor ids answer."""
+    """Verify a bundle (checksums, deploy.toml, ONNX vs layout, gains and limits vs the policy's training)
+    and that its motor ids answer."""
     from robot.hardware import open_legs, parse_channels
 
     with refusals():
@@ -97,6 +126,10 @@ def check(
                       f"bundled with {versions}")
         console.print(f"[green]ok[/] policy.onnx: contract dogger-policy-1, float32 obs [N, {cfg.observation.size}] "
                       f"(history newest first) -> action [N, 12] in [-1, 1]")
+        _judge_training(cfg, accept_untrained, "check")
+        if _untrained_line(cfg) is None:
+            console.print("[green]ok[/] gains and limits within what the policy was trained with (deploy.toml "
+                          "[trained])")
         _legs_line(legs_file, design)
         if can_channels is None and not emulate:
             console.print("motors not checked (give --can CHANNELS or --emulate)")
@@ -236,10 +269,13 @@ def run(
     legs_file: Optional[Path] = typer.Option(None, "--legs-file", help=_LEGS_FILE_HELP),
     other_legs: bool = typer.Option(False, "--other-legs",
                                     help="run a bundle trained for other legs than the record's (on purpose)"),
+    accept_untrained: bool = typer.Option(False, "--accept-untrained-gains", help=_UNTRAINED_HELP),
 ) -> None:
     """Run the bundle's policy on the robot at 50 Hz (Ctrl-C damps and stops the motors).
 
-    Refuses a bundle whose design is not the legs record's (dogger robot legs) unless --other-legs.
+    Refuses a bundle whose design is not the legs record's (dogger robot legs) unless --other-legs, and
+    gains or limits outside the policy's training unless --accept-untrained-gains. A trip damps for
+    deploy.toml safety.damping_s, then stops every motor.
     """
     import signal
     import threading
@@ -256,6 +292,7 @@ def run(
         with refusals():
             b = _load(bundle)
             cfg = b.config
+            _judge_training(cfg, accept_untrained, "run")
             channels = parse_channels(can_channels)
             path = legs_file or default_path()
             if other_legs:
@@ -287,7 +324,7 @@ def run(
             runtime = Runtime(cfg, OnnxPolicy(b.policy_path), hw, clock)
         stop = threading.Event()
         signal.signal(signal.SIGINT, lambda *_: stop.set())
-        report = runtime.run(seconds, stop=stop)
+        report = runtime.run(seconds, stop=stop, stop_after_trip_s=cfg.safety.damping_s)
     _print_run(report)
     if report.trips:
         raise typer.Exit(1)
@@ -326,7 +363,7 @@ def _design_vector(text: str) -> list[float]:
     return [float(v) for v in Design.parse(text).as_vector()]
 
 
-def _sim_model(b, model: Optional[str], task) -> Path:
+def _sim_model(b, model: Optional[str], task, out=console) -> Path:
     """The MJCF to simulate: --model, else the payload scene for a payload task, else model.file."""
     if model is not None:
         path = b.root / model
@@ -336,7 +373,7 @@ def _sim_model(b, model: Optional[str], task) -> Path:
     payload = b.root / "model" / "scene_payload.xml"
     if task is not None and task.payload_kg > 0:
         if payload.is_file():
-            console.print(f"task {task.name} carries {task.payload_kg:g} kg: simulating {payload.name}")
+            out.print(f"task {task.name} carries {task.payload_kg:g} kg: simulating {payload.name}")
             return payload
         err_console.print(f"warning: task {task.name} carries {task.payload_kg:g} kg but the bundle has no "
                           "model/scene_payload.xml; simulating without payload")
@@ -360,18 +397,37 @@ def _other_plant(text: str, cfg, task, stack: contextlib.ExitStack) -> Path:
     return path
 
 
-def _print_run(report) -> None:
-    console.print(f"ticks {report.ticks}, {report.duration_s:.2f} s, loop p50 {report.loop_ms_p50:.2f} ms, "
-                  f"p99 {report.loop_ms_p99:.2f} ms, overruns {report.overruns}, "
-                  f"refused commands {report.commands_refused}")
+def _print_run(report, out=None) -> None:
+    out = console if out is None else out
+    out.print(f"ticks {report.ticks}, {report.duration_s:.2f} s, loop p50 {report.loop_ms_p50:.2f} ms, "
+              f"p99 {report.loop_ms_p99:.2f} ms, overruns {report.overruns}, "
+              f"refused commands {report.commands_refused}")
     missed = ", ".join(f"{k}: {v}" for k, v in report.missed_replies.items()) or "none"
     errors = sum(c.get("error_frames", 0) for c in report.can.values())
     dropped = sum(c.get("dropped_frames", 0) for c in report.can.values())
     failed = sum(c.get("send_failures", 0) for c in report.can.values())
-    console.print(f"missed replies: {missed}; CAN error frames {errors}, dropped frames {dropped}, "
-                  f"failed sends {failed}")
+    out.print(f"missed replies: {missed}; CAN error frames {errors}, dropped frames {dropped}, "
+              f"failed sends {failed}")
+    if report.peaks:
+        p = report.peaks
+        out.print(f"closest to the trips: tilt {p.get('tilt_deg', 0):.1f}°, roll/pitch rate "
+                  f"{p.get('tilt_rate_dps', 0):.0f}°/s, joint outside range {p.get('joint_outside_rad', 0):+.3f} rad, "
+                  f"tracking error {p.get('tracking_error_rad', 0):.3f} rad (held {p.get('tracking_error_held_s', 0):.2f} s "
+                  f"over the limit), board {p.get('current_a', 0):.1f} A / {p.get('power_w', 0):.0f} W, "
+                  f"motors {p.get('temperature_c', 0):.1f} °C")
+    if report.motors:
+        modes = ", ".join(f"{k.split(' motor ')[0].split(' ')[0]} {k.split(' motor ')[1]} {v['mode']}"
+                          for k, v in report.motors.items())
+        out.print(f"motors at exit (last known mode): {modes}")
+    for name in report.motors_not_stopped():
+        v = report.motors[name]
+        when = "never answered" if v["t"] is None else f"last answered at t={v['t']:.3f} s"
+        why = (f"its own CAN timeout ({report.can_timeout_s:g} s, read back at start) stops it"
+               if report.can_timeout_counts is not None else "no motor-side CAN timeout was set: check it by hand")
+        err_console.print(f"[bold yellow]warning:[/] {name}: last known mode {v['mode']} ({when}; stop "
+                          f"{'answered' if v['stop_answered'] else 'not answered'}); {why}")
     for t in report.trips[:5]:
-        err_console.print(f"[bold red]safety:[/] t={t.time:.3f} s {t.kind}: {t.detail}")
+        err_console.print(f"[bold red]safety:[/] t={t.time:.3f} s {t.kind}: {_h(t.detail)}")
 
 
 def sim(
@@ -391,13 +447,18 @@ def sim(
     from robot.sim import simulate
     from robot.telemetry import FileSink, Telemetry
 
+    info = err_console if as_json else console  # with --json, stdout carries the JSON only
     with contextlib.ExitStack() as stack, refusals():
         b = _load(bundle)
         cfg = b.config
+        untrained = _untrained_line(cfg)
+        if untrained is not None:  # said first: what follows is the policy outside its training
+            err_console.print(f"[bold yellow]warning:[/] {_h(untrained)}; `robot check` and `robot run` refuse "
+                              "them without --accept-untrained-gains")
         commands, task = _schedule_source(schedule, cfg, seed)
         if plant_design is not None and model is not None:
             fail("give either --model or --plant-design, not both")
-        model_path = (_sim_model(b, model, task) if plant_design is None
+        model_path = (_sim_model(b, model, task, info) if plant_design is None
                       else _other_plant(plant_design, cfg, task, stack))
         telemetry = None
         if telemetry_file is not None:
@@ -407,6 +468,7 @@ def sim(
         report = simulate(b, commands, seconds, telemetry=telemetry, model_path=model_path)
     if as_json:
         typer.echo(json.dumps(report.to_dict(), indent=2, default=str))
+        _print_run(report.run, out=err_console)
     else:
         console.print(f"simulated {report.seconds:.2f} s: distance {report.distance_m:.3f} m, "
                       f"energy {_fmt(report.energy_wh, ' Wh', 4)} (power board), "

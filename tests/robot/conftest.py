@@ -72,16 +72,27 @@ def policy_arrays(seed: int = 0, hidden: tuple[int, ...] = (32, 32), last_scale:
             "layers": layers, "activation": "silu"}
 
 
+TEST_KP, TEST_KD = [20.0] * 12, [0.5] * 12
+TEST_LOWER, TEST_UPPER = [-0.8, -0.6, -2.6] * 4, [0.8, 2.2, 0.6] * 4
+
+
 def deploy_params(**overrides: dict[str, Any]) -> dict[str, Any]:
-    """deploy.toml tables for the test model."""
+    """deploy.toml tables for the test model; [trained] as `dogger bundle` writes it for a policy
+    trained at Kp 20, Kd 0.5 (Tab. V: Kp [17.5, 22.5], Kd [0.3, 0.85])."""
+    from codesign.bundle import trained_table
+
     params: dict[str, Any] = {
         "action": {"standing_pose": TEST_STANDING, "scale": [0.4, 0.5, 1.2] * 4,
-                   "lower": [-0.8, -0.6, -2.6] * 4, "upper": [0.8, 2.2, 0.6] * 4},
-        "control": {"kp": [20.0] * 12, "kd": [0.5] * 12, "stand_up_s": 0.0},
+                   "lower": TEST_LOWER, "upper": TEST_UPPER},
+        "control": {"kp": TEST_KP, "kd": TEST_KD, "stand_up_s": 0.0},
         "commands": {"timeout_s": 0.5},
+        "trained": trained_table(TEST_KP, TEST_KD, TEST_LOWER, TEST_UPPER, 12.0),
     }
     for table, values in overrides.items():
-        params.setdefault(table, {}).update(values)
+        if values is None:
+            params.pop(table, None)  # e.g. trained=None: a bundle from before [trained]
+        else:
+            params.setdefault(table, {}).update(values)
     return params
 
 

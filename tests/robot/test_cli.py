@@ -61,7 +61,7 @@ def test_sim_reports_distance_energy_cot_and_timing(make_bundle, tmp_path):
     sched.write_text(SCHEDULE)
     result = runner.invoke(app, ["robot", "sim", str(make_bundle()), "--schedule", str(sched), "--json"])
     assert result.exit_code == 0, result.output
-    report = json.loads(result.output)
+    report = json.loads(result.stdout)  # stdout is the JSON only
     assert report["seconds"] == pytest.approx(1.0)
     for key in ("distance_m", "energy_wh", "energy_model_wh", "cot_j_per_m", "cot_mech_j_per_m"):
         assert report[key] is not None and report[key] >= 0, key
@@ -76,11 +76,26 @@ def test_sim_takes_a_codesign_task(make_bundle):
     result = runner.invoke(app, ["robot", "sim", str(make_bundle()), "--schedule", "task1", "--seconds", "0.6",
                                  "--json"])
     assert result.exit_code == 0, result.output
-    report = json.loads(result.output)
+    report = json.loads(result.stdout)
     assert report["seconds"] == pytest.approx(0.6) and report["run"]["ticks"] == 30
     result = runner.invoke(app, ["robot", "sim", str(make_bundle("b2")), "--schedule", "task2", "--seconds", "0.2"])
     assert result.exit_code == 0, result.output
     assert has(result.output, "task task2 carries 2 kg")  # the test bundle has no payload scene
+
+
+def test_sim_json_keeps_stdout_for_the_json(make_bundle, mjcf_dir, kit):
+    """Issue 29 item 4: with --json the payload-task line and every other line go to stderr."""
+    (mjcf_dir / "scene_payload.xml").write_text(kit.quadruped_mjcf())  # the bundle gets a payload scene
+    result = runner.invoke(app, ["robot", "sim", str(make_bundle(trained=None)), "--schedule", "task2",
+                                 "--seconds", "0.2", "--json"])
+    assert result.exit_code == 0, result.output
+    report = json.loads(result.stdout)  # nothing but the JSON on stdout
+    assert report["run"]["ticks"] == 10 and report["run"]["trips"] == []
+    assert "task task2 carries 2 kg: simulating scene_payload.xml" in result.stderr
+    assert "task task2" not in result.stdout
+    assert "no [trained] table" in result.stderr  # said first, on stderr
+    assert result.stderr.index("no [trained] table") < result.stderr.index("task task2")
+    assert "motors at exit (last known mode)" in result.stderr
 
 
 def test_sim_refuses_a_bad_schedule(make_bundle, tmp_path):
