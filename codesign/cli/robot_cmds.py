@@ -24,8 +24,8 @@ _CAN_HELP = "four channels FL,FR,RL,RR, e.g. can0,can1,can2,can3"
 _SCHEDULE_HELP = _h("velocity commands: a TOML [[schedule]] file (t, vx, vy, yaw), a task file "
                     "(codesign/tasks/*.toml) or a built-in task name (task1, task2)")
 _LEGS_FILE_HELP = "the legs record (default $DOGGER_LEGS_FILE, else ~/.config/dogger/legs.toml)"
-_UNTRAINED_HELP = ("run with gains or limits outside what the policy was trained with (deploy.toml [trained]), "
-                   "on purpose")
+_UNTRAINED_HELP = _h("run with gains or limits outside what the policy was trained with (deploy.toml [trained]), "
+                     "on purpose")
 
 
 def _untrained_line(cfg) -> str | None:
@@ -129,7 +129,7 @@ def check(
         _judge_training(cfg, accept_untrained, "check")
         if _untrained_line(cfg) is None:
             console.print("[green]ok[/] gains and limits within what the policy was trained with (deploy.toml "
-                          "[trained])")
+                          + _h("[trained])"))
         _legs_line(legs_file, design)
         if can_channels is None and not emulate:
             console.print("motors not checked (give --can CHANNELS or --emulate)")

@@ -18,9 +18,10 @@ COUNTS = 100  # at the default can.timeout_unit_s 1 ms
 
 
 def short_waits(setup):
-    """A real bus's reply wait, not the emulator's 0.5 s (a silent motor costs it every period)."""
+    """0.1 s for a reply instead of the emulator's 0.5 s: a silent motor costs it every period (wall
+    clock; the simulated clock waits), and the emulator's threads still answer in time on a loaded CPU."""
     for leg in setup.hardware.legs:
-        leg.reply_timeout_s = 0.02
+        leg.reply_timeout_s = 0.1
 
 
 def test_start_writes_and_reads_back_every_motors_can_timeout(rig):

@@ -107,15 +107,17 @@ def test_a_failing_telemetry_port_closes_the_buses_and_the_imu(make_bundle, tmp_
 
 
 def test_check_emulate_shows_the_motors_torque_limit_and_real_joint_angles(make_bundle, kit):
-    result = runner.invoke(app, ["robot", "check", str(make_bundle(control={"torque_limit": 9.0})), "--emulate"],
-                           env={"COLUMNS": "200"})
+    bundle = make_bundle(control={"torque_limit": 9.0}, trained={"torque_limit": 9.0})  # trained at 9 N·m
+    result = runner.invoke(app, ["robot", "check", str(bundle), "--emulate"], env={"COLUMNS": "220"})
     assert result.exit_code == 0, result.output
     assert "run sets 9" in result.output and "at its start pose" in result.output
+    assert "CAN_TIMEOUT (run sets 100 = 0.1 s)" in result.output
     rows = [line for line in result.output.splitlines() if "FL:can0" in line]
     assert len(rows) == 3
     joints = [float(r.split("│")[6]) for r in rows]  # the test model starts at its standing pose
     assert joints == pytest.approx(kit.standing[:3], abs=2e-3)
     assert all(r.split("│")[7].strip() == "12" for r in rows)  # firmware default until run writes 9
+    assert all(r.split("│")[8].strip() == "0" for r in rows)  # factory CAN_TIMEOUT (off) until run writes 100
 
 
 def test_sim_runs_a_bundle_on_another_designs_plant_on_purpose(make_bundle, sched):

@@ -50,7 +50,9 @@ BAD_FRAMES = [
     ("FD frame", dict(arbitration_id=cg.make_id(cg.CommType.ENABLE, 0xFD, 1), data=bytes(8), is_fd=True)),
     ("type 1 with DLC 3", dict(arbitration_id=cg.make_id(cg.CommType.OPERATION, 0x7FFF, 1), data=bytes(3))),
     ("type 3 with DLC 0", dict(arbitration_id=cg.make_id(cg.CommType.ENABLE, 0xFD, 1), data=b"")),
-    ("unknown type 9", dict(arbitration_id=cg.make_id(9, 0xFD, 1), data=bytes(8))),
+    ("unknown type 11", dict(arbitration_id=cg.make_id(11, 0xFD, 1), data=bytes(8))),
+    ("type 9 read of a string entry (Name)", dict(arbitration_id=cg.make_id(cg.CommType.READ_CONFIG, 0xFD, 1),
+                                                  data=bytes(8))),
     ("type 2 sent to a motor", dict(arbitration_id=cg.make_id(cg.CommType.FEEDBACK, 0xFD, 1), data=bytes(8))),
     ("read of an unknown parameter", dict(arbitration_id=cg.make_id(cg.CommType.READ_PARAM, 0xFD, 1),
                                           data=struct.pack("<HHI", 0x7FFF, 0, 0))),
@@ -83,6 +85,65 @@ def test_a_bad_parameter_write_is_answered_and_refused(emu, name, value):
     replies = _ask(host, cg.make_id(cg.CommType.WRITE_PARAM, 0xFD, 1), struct.pack("<HH", p.index, 0) + raw)
     assert [cg.split_id(r.arbitration_id)[0] for r in replies] == [cg.CommType.FEEDBACK]  # one reply
     assert robot.motor(1).params[name] == before and robot.refused_writes == 1
+
+
+def _write(host, motor_id, index, raw: bytes):
+    return _ask(host, cg.make_id(cg.CommType.WRITE_PARAM, 0xFD, motor_id), struct.pack("<HH", index, 0) + raw)
+
+
+def test_a_write_to_an_unknown_index_is_answered_and_changes_nothing(emu):
+    robot, host = emu
+    before = (dict(robot.motor(1).params), dict(robot.motor(1).config))
+    replies = _write(host, 1, 0x7FFF, struct.pack("<f", 1.0))
+    assert [cg.split_id(r.arbitration_id) for r in replies] == [(cg.CommType.FEEDBACK, (0 << 14) | 1, 0xFD)]
+    assert (robot.motor(1).params, robot.motor(1).config) == before and robot.refused_writes == 1
+
+
+@pytest.mark.parametrize("name, value, kept", [("cur_kp", 1e38, True), ("cur_kp", -0.1, True),
+                                               ("spd_ki", 250.0, True), ("cur_kp", 0.5, False)])
+def test_gains_outside_the_firmware_range_are_refused(emu, name, value, kept):
+    robot, host = emu
+    p = cgp.param(name)
+    before = robot.motor(1).params[name]
+    replies = _write(host, 1, p.index, struct.pack("<f", value))
+    assert [cg.split_id(r.arbitration_id)[0] for r in replies] == [cg.CommType.FEEDBACK]  # answered
+    assert robot.motor(1).params[name] == (before if kept else pytest.approx(value))
+    assert robot.refused_writes == int(kept)
+    if kept:
+        with pytest.raises(ValueError, match="outside"):  # the host side never sends it either
+            p.pack(value)
+
+
+def test_the_mcu_uid_is_fixed_not_the_motor_id(emu, kit):
+    robot, host = emu
+    uids = [m.uid for m in robot.all_motors()]
+    assert len(set(uids)) == 12 and all(len(u) == 8 for u in uids)
+    uid = robot.motor(1).uid
+    replies = _ask(host, cg.make_id(cg.CommType.SET_CAN_ID, (20 << 8) | 0xFD, 1), bytes([1]) + bytes(7))
+    assert [cg.decode_uid_reply(cg.Frame(r.arbitration_id, bytes(r.data))) for r in replies] == [(20, uid)]
+    replies = _ask(host, cg.make_id(cg.CommType.GET_ID, 0xFD, 20), bytes(8))
+    assert [bytes(r.data) for r in replies] == [uid]  # the id changed, the UID did not
+    other = EmulatedRobot(FirstOrderPlant(12, q0=kit.standing), [f"uid-{next(_n)}-{i}" for i in range(4)],
+                          [[21, 22, 23], [24, 25, 26], [27, 28, 29], [30, 31, 32]])
+    try:
+        assert [m.uid for m in other.all_motors()] == uids  # other ids, the same MCUs
+    finally:
+        other.stop()
+
+
+def test_can_timeout_is_read_with_type_9_and_written_with_type_18(emu):
+    robot, host = emu
+    p = cgp.config_param("CAN_TIMEOUT")
+    assert [cg.split_id(r.arbitration_id)[0] for r in _write(host, 2, p.index, struct.pack("<I", 250))] == [2]
+    replies = _ask(host, cg.make_id(cg.CommType.READ_CONFIG, 0xFD, 2), struct.pack("<H", p.index) + bytes(6))
+    assert [cg.split_id(r.arbitration_id) for r in replies] == [(cg.CommType.READ_CONFIG, 2, 0xFD)]
+    assert bytes(replies[0].data) == struct.pack("<HBBI", 0x200C, 0x04, 0, 250)  # index, u32 type code, value
+    assert robot.motor(2).config["CAN_TIMEOUT"] == 250 and robot.motor(2).can_timeout_s == pytest.approx(0.25)
+    assert [cg.split_id(r.arbitration_id)[0] for r in _write(host, 2, p.index, struct.pack("<I", 100_001))] == [2]
+    assert robot.motor(2).config["CAN_TIMEOUT"] == 250 and robot.refused_writes == 1  # above 100000: refused
+    robot.ignore_config_writes = True
+    _write(host, 2, p.index, struct.pack("<I", 500))
+    assert robot.motor(2).config["CAN_TIMEOUT"] == 250 and robot.refused_writes == 2
 
 
 def test_a_handler_bug_costs_one_reply_never_the_thread(emu, monkeypatch):
@@ -176,6 +237,8 @@ def test_python_cybergear_scans_probes_configures_and_drives_the_emulator(emu):
         _wait(lambda: robot.motor(2).enabled)
         motor.disable()
         _wait(lambda: not robot.motor(2).enabled)
+        motor.set_watchdog_timeout(500)  # its type-18 write of 0x200C CAN_TIMEOUT, in its milliseconds
+        _wait(lambda: robot.motor(2).config["CAN_TIMEOUT"] == 500)
     finally:
         motor.close()
     assert all(t.is_alive() for t in robot._threads) and robot.handler_errors == 0

@@ -108,6 +108,8 @@ def test_fault_ends_in_damping_within_two_periods(rig, kind, inject):
 
 def test_missing_feedback_ends_in_damping(rig):
     runtime, setup = rig()
+    for leg in setup.hardware.legs:
+        leg.reply_timeout_s = 0.1  # the silent motor costs this every period (wall clock), not 0.5 s
     silent = setup.emulator.motor(5)
     report = run_with_fault(runtime, setup, lambda: setup.emulator.set_silent(5))
     assert report.trips[0].kind == sf.MISSING_FEEDBACK and "motor 5" in report.trips[0].detail
