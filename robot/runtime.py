@@ -218,7 +218,10 @@ class Runtime:
                         self._store_feedback(leg, bus.write_config(m, "CAN_TIMEOUT", counts))
                         timeouts.append(int(bus.read_config(m, "CAN_TIMEOUT")))
                 except (MotorFault, MotorTimeout, BusError) as exc:
-                    self.safety.trip(now, kinds[type(exc)], f"setting {step} of {where}: {exc}")
+                    hint = ("; the type-9 read-back is reverse-engineered (docs/robot.md, firmware notes): "
+                            "can.motor_timeout_s = 0 runs without the motor-side timeout"
+                            if step == "CAN_TIMEOUT" and isinstance(exc, MotorTimeout) else "")
+                    self.safety.trip(now, kinds[type(exc)], f"setting {step} of {where}: {exc}{hint}")
                     return False
                 if not abs(value - limit) <= 1e-3:
                     self.safety.trip(now, sf.MOTOR_CONFIG, f"{where} reads back limit_torque {value:g} N·m "

@@ -152,3 +152,55 @@ def test_check_tells_what_run_will_say_about_the_legs_and_a_damaged_record_is_re
     result = _run(bundle, sched, legs_file)
     assert result.exit_code == 2 and has(result.output, "design must be 5 numbers") and opened == []
     assert "Traceback" not in result.output
+
+
+def test_run_trips_damps_stops_and_names_each_motors_last_mode(make_bundle, tmp_path, monkeypatch, kit):
+    """`robot run` end to end on virtual CAN against emulated motors (real time): motor 5 loses its bus,
+    the run trips, damps for safety.damping_s, stops every motor, and its summary names each motor's last
+    known mode, motor 5's as run with a warning line."""
+    import socket
+    import threading
+
+    import numpy as np
+
+    from robot.emulator import EmulatedRobot
+    from robot.imu import ImuSample
+    from robot.plant import FirstOrderPlant
+
+    class UprightImu:
+        def read(self, now):
+            return ImuSample(np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3), now)
+
+    monkeypatch.setattr(hardware, "open_imu", lambda cfg: UprightImu())
+    channels = [f"vrun{i}" for i in range(4)]
+    bundle = make_bundle(safety={"damping_s": 0.2}, power_board={"enabled": False},
+                         can={"reply_timeout_s": 0.05})  # the emulator's threads on a loaded CPU
+    legs_file = tmp_path / "legs.toml"
+    runner.invoke(app, ["robot", "legs", "--design", "d1n", "--legs-file", str(legs_file)])
+    sched = tmp_path / "long.toml"  # longer than the run will last: it ends on the trip
+    sched.write_text(SCHEDULE.replace("t = 1.0", "t = 10.0"))
+    free = socket.socket()
+    free.bind(("127.0.0.1", 0))
+    port = free.getsockname()[1]
+    free.close()
+    emulator = EmulatedRobot(FirstOrderPlant(12, q0=kit.standing), channels, [[1, 2, 3], [4, 5, 6], [7, 8, 9],
+                                                                            [10, 11, 12]]).start()
+    silence = threading.Timer(1.0, lambda: emulator.set_silent(5))
+    try:
+        silence.start()
+        result = runner.invoke(app, ["robot", "run", str(bundle), "--interface", "virtual", "--can", ",".join(channels),
+                                     "--schedule", str(sched), "--legs-file", str(legs_file),
+                                     "--telemetry-port", str(port)])
+    finally:
+        silence.cancel()
+        emulator.stop()
+    assert result.exit_code == 1, result.output
+    out, err = " ".join(result.stdout.split()), " ".join(result.stderr.split())
+    assert "missing_feedback" in err and "motor 5" in err
+    assert ("motors at exit (last known mode): FL 1 reset, FL 2 reset, FL 3 reset, FR 4 reset, FR 5 run, "
+            "FR 6 reset, RL 7 reset, RL 8 reset, RL 9 reset, RR 10 reset, RR 11 reset, RR 12 reset") in out
+    assert "FR (FR:vrun1) motor 5: last known mode run" in err and "stop not answered" in err
+    assert "its own CAN timeout (0.1 s, read back at start) stops it" in err
+    assert [m.config["CAN_TIMEOUT"] for m in emulator.all_motors()] == [100] * 12
+    stopped = [m.motor_id for m in emulator.all_motors() if not m.enabled]
+    assert stopped == [1, 2, 3, 4, 6, 7, 8, 9, 10, 11, 12]  # real time: the emulator's own clock never ran

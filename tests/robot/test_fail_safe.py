@@ -72,6 +72,8 @@ def test_a_bad_policy_output_damps_in_the_same_period_with_one_line(rig, caplog,
 def test_an_intermittent_motor_is_counted_reported_and_trips_past_the_rate(rig):
     sink = MemorySink()
     runtime, setup = rig(telemetry=Telemetry([sink], 25.0, 0.2), power_board=False)
+    for leg in setup.hardware.legs:
+        leg.reply_timeout_s = 0.1  # each dropped reply costs this (wall clock), not the emulator's 0.5 s
     setup.clock.at(0.2, lambda: setup.emulator.set_intermittent(2, 20))  # FL hip_pitch: 5 %, under the rate
     setup.clock.at(0.6, lambda: setup.emulator.set_intermittent(7, 8))  # RL hip_abduction: 12.5 %
     report = runtime.run(3.0, shutdown=False)
