@@ -105,18 +105,18 @@ class SafetyTable:
     # an intermittent motor: more than this fraction of one motor's last MISSED_WINDOW replies missed
     max_missed_fraction: float = _key("float", 0.1)
     # Torso tilt from the IMU (angle between the torso's z axis and up). Training ends an episode when
-    # the body flips (thesis Sec. III-C1d, > 90°); the shipped policy walks within a few degrees.
+    # the body flips (thesis Sec. III, "Termination": > 90°); the shipped policy walks within a few degrees.
     max_tilt_deg: float = _key("float", 45.0)
     # A fall: tilted more than fall_tilt_deg and still rolling/pitching faster than max_tilt_rate_dps
-    # (IMU gyro, yaw excluded). A torso toppling over a foot from 10° passes 20° at ≈130°/s (h = 0.23 m);
-    # the shipped policy walking (robot sim, d1n, task1) stays under 5° while contacts bring brief rate
-    # peaks of ≈110°/s, so neither limit alone would do.
+    # (IMU gyro, yaw excluded). A torso toppling over a foot from 10° passes 20° at ≈110°/s (inverted
+    # pendulum of 0.23 m, derived); the shipped policy walking (robot sim, d1n, task1/task2) stays under
+    # 5° while contacts bring brief rate peaks of 110-120°/s, so neither limit alone would do.
     fall_tilt_deg: float = _key("float", 20.0)
     max_tilt_rate_dps: float = _key("float", 90.0)
     # A measured joint further than this outside action.lower/upper (the joint ranges; training ends an
-    # episode at a joint limit, thesis Sec. III-C1d), rad.
+    # episode at a joint limit, thesis Sec. III, "Termination"), rad.
     joint_range_margin_rad: float = _key("float", 0.1)
-    # Power board: battery current and power. The thesis's 2 Ah Li-ion drill battery (Sec. IV-A): 10 C
+    # Power board: battery current and power. The thesis's robot runs on a 2 Ah Li-ion drill battery: 10 C
     # = 20 A continuous, the usual rating of a 2 Ah power-tool pack [?]; 20 A at the motors' 24 V.
     max_current_a: float = _key("float", 20.0)
     max_power_w: float = _key("float", 480.0)
