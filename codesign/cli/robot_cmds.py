@@ -466,6 +466,10 @@ def sim(
         if seconds is not None and not seconds > 0:
             fail(f"--seconds must be positive, got {seconds}")
         modes = {} if task is None else {"energy_mode": task.measure.energy, "distance_mode": task.measure.distance}
+        if task is not None and task.disturbances.in_evaluation:
+            err_console.print(f"[bold yellow]warning:[/] {task.name} applies its pushes and noise in evaluation "
+                              "([disturbances] in_evaluation = true); robot sim does not push its plant, so its "
+                              "figures are of the unpushed task")
         report = simulate(b, commands, seconds, telemetry=telemetry, model_path=model_path, **modes)
     if as_json:
         typer.echo(json.dumps(report.to_dict(), indent=2, default=str))
