@@ -50,25 +50,30 @@ class PartSolid:
     core: cq.Solid | None
 
 
-def _bar_rect(sk: cq.Sketch, a: Circle, b: Circle, width: float) -> cq.Sketch:
+def _disc(x: float, z: float, r: float) -> cq.Face:
+    return cq.Face.makeFromWires(cq.Wire.makeCircle(r, cq.Vector(), cq.Vector(0, 0, 1))).located(
+        cq.Location(cq.Vector(x, z, 0)))
+
+
+def _bar_rect(a: Circle, b: Circle, width: float) -> cq.Face:
     length = math.hypot(b.x - a.x, b.z - a.z)
     angle = math.degrees(math.atan2(b.z - a.z, b.x - a.x))
-    return sk.push([((a.x + b.x) / 2, (a.z + b.z) / 2)]).rect(length, width, angle=angle).reset()
+    return cq.Face.makePlane(width, length).rotate(cq.Vector(), cq.Vector(0, 0, 1), angle).located(
+        cq.Location(cq.Vector((a.x + b.x) / 2, (a.z + b.z) / 2, 0)))
 
 
-def _outline(profile: Profile) -> cq.Sketch:
-    sk = cq.Sketch()
-    for c in profile.discs:
-        sk = sk.push([(c.x, c.z)]).circle(c.r).reset()
-    for a, b, width in profile.bars:
-        sk = _bar_rect(sk, a, b, width)
-    for h in profile.holes:
-        sk = sk.push([(h.x, h.z)]).circle(h.r, mode="s").reset()
-    return sk.clean()
+def _outline(profile: Profile) -> cq.Shape:
+    """The profile's face(s): discs and bars fused in one boolean, the holes cut in another (one
+    operation each rather than one per circle: the same face, several times faster)."""
+    solid = [_disc(c.x, c.z, c.r) for c in profile.discs] + [_bar_rect(a, b, w) for a, b, w in profile.bars]
+    shape = solid[0].fuse(*solid[1:]) if len(solid) > 1 else solid[0]
+    if profile.holes:
+        shape = shape.cut(*[_disc(h.x, h.z, h.r) for h in profile.holes])
+    return shape.clean()
 
 
-def _single_face(sk: cq.Sketch, what: str) -> cq.Face:
-    faces = sk._faces.Faces()
+def _single_face(shape: cq.Shape, what: str) -> cq.Face:
+    faces = shape.Faces()
     if len(faces) != 1:
         raise SolidError(f"{what}: the profile falls apart into {len(faces)} pieces")
     return faces[0]
@@ -125,12 +130,16 @@ def extruded(profile: Profile, settings: PrintSettings, what: str, with_core: bo
     if outer is None:
         raise unrealisable(what, _walls(settings), "the outline has no room inside them")
     try:
-        core = _extrude(outer, core_thickness)
-        # Perimeters also run around every hole: cut each hole grown by the walls. (Circles are grown
-        # directly: OCC's offset2D misplaces a lone circular wire.)
-        for h in profile.holes:
-            ring = cq.Sketch().push([(h.x, h.z)]).circle(h.r + settings.wall_mm)
-            core = core.cut(_extrude(_single_face(ring, what), core_thickness + 1.0))
+        # Perimeters also run around every hole: the inset outline less every hole grown by the walls
+        # (a 2D cut, then one extrusion). (Circles are grown directly: OCC's offset2D misplaces a lone
+        # circular wire.)
+        if profile.holes:
+            area = outer.cut(*[_disc(h.x, h.z, h.r + settings.wall_mm) for h in profile.holes])
+            faces = area.Faces()
+            pieces = [_extrude(f, core_thickness) for f in faces]
+            core = pieces[0] if len(pieces) == 1 else cq.Compound.makeCompound(pieces)
+        else:
+            core = _extrude(outer, core_thickness)
         volume = core.Volume()
         ok = core.isValid() and 0 < volume < solid.Volume()
     except Exception:  # OCC: an empty or null result of the cuts  # noqa: BLE001

@@ -6,9 +6,11 @@ print-frame -> joint-frame transform. STEP files stay in the part's joint frame 
 CAD user assembles in). The simulation model meshes the solids itself (`mjcf_builder`), in joint
 frames, and never reads these files.
 
-Plates (`printable.plates`) hold every part of the whole robot, per material, as 3MF files whose
-objects carry the per-object settings each part's mass assumes (`printable.settings`); a PrusaSlicer
-config per material carries the printer and the print-wide settings.
+Each part belongs to a setting group (`printable.settings.profile_name`: its material, solid or not,
+with support or not) whose PrusaSlicer profile `prusaslicer_<group>.ini` the manifest names per part.
+Every 3MF (a part's own, and the plates of `printable.plates`, every part of the whole robot per
+material) carries that profile as its project config, so PrusaSlicer slices it with nothing else, and
+each part's own options per object or volume (`printable.threemf`).
 
 Everything is built, oriented, arranged and checked in memory first; files are written through
 `printable.staging`, so a failure leaves nothing behind.
@@ -29,9 +31,11 @@ from geometry.design import Design
 from geometry.parts import Part, leg_parts
 from geometry.spec import PrintSettings, RobotSpec, default_spec
 from printable.checks import CheckResult, boss_walls, design_checks, fits_bed, mesh_ok
-from printable.orient import PrintPose, in_print_frame, print_pose
+from printable.orient import PrintPose, SupportNeed, in_print_frame, print_pose, support_need
 from printable.plates import Plate, arrange, check_plate
-from printable.settings import PartSettings, part_settings, prusa_config, prusa_object_settings
+from printable.settings import (OBJECT_KEYS, PartSettings, ini_text, part_options, part_settings, profile_name,
+                                prusa_profile)
+from printable.threemf import project_config_text
 from printable.staging import check_output_dir, staged_dir
 
 FORMATS = ("stl", "3mf", "step")
@@ -45,20 +49,47 @@ class PrintedPart:
     mesh: object  # trimesh.Trimesh, mm, joint frame
     pose: PrintPose
     settings: PartSettings
+    support: SupportNeed
     checks: tuple[CheckResult, ...]
+    print_mesh: object  # the mesh in its print frame (on the bed, centred)
 
     @property
-    def print_mesh(self):
-        """The mesh in its print frame (on the bed, centred)."""
-        return in_print_frame(self.mesh, self.pose)
+    def profile(self) -> str:
+        return profile_name(self.settings, self.support.needs_support)
+
+    @property
+    def options(self) -> dict[str, str]:
+        return part_options(self.settings, self.support.needs_support)
 
 
 def mesh_of(part: Part):
-    """Tessellate the part's solid into a watertight trimesh (mm)."""
+    """Tessellate the part's solid into a watertight trimesh (mm): OCC's incremental mesher at the
+    tolerances above (as cadquery's `Shape.tessellate` calls it), read face by face into arrays."""
     import trimesh
+    from OCP.BRep import BRep_Tool
+    from OCP.BRepMesh import BRepMesh_IncrementalMesh
+    from OCP.BRepTools import BRepTools
+    from OCP.TopAbs import TopAbs_REVERSED
+    from OCP.TopLoc import TopLoc_Location
 
-    verts, tris = part.solid.solid.tessellate(LINEAR_TOLERANCE_MM, ANGULAR_TOLERANCE_RAD)
-    return trimesh.Trimesh(np.array([v.toTuple() for v in verts]), np.array(tris), process=True)
+    shape = part.solid.solid
+    if not BRepTools.Triangulation_s(shape.wrapped, LINEAR_TOLERANCE_MM):
+        BRepMesh_IncrementalMesh(shape.wrapped, LINEAR_TOLERANCE_MM, True, ANGULAR_TOLERANCE_RAD)
+    verts, tris, offset = [], [], 0
+    for face in shape.Faces():
+        loc = TopLoc_Location()
+        poly = BRep_Tool.Triangulation_s(face.wrapped, loc)
+        if poly is None:
+            continue
+        trsf = loc.Transformation()
+        n = poly.NbNodes()
+        verts += [(p.X(), p.Y(), p.Z()) for p in (poly.Node(i).Transformed(trsf) for i in range(1, n + 1))]
+        t = np.array([poly.Triangle(i).Get() for i in range(1, poly.NbTriangles() + 1)], dtype=np.int64) - 1
+        if face.wrapped.Orientation() == TopAbs_REVERSED:
+            t = t[:, [0, 2, 1]]
+        tris.append(t + offset)
+        offset += n
+    return trimesh.Trimesh(np.array(verts, dtype=np.float64), np.concatenate(tris), process=True)
 
 
 def prepare(design: Design, spec: RobotSpec, settings: PrintSettings
@@ -76,7 +107,10 @@ def prepare(design: Design, spec: RobotSpec, settings: PrintSettings
         profile = profile_of(name, cad_value(part.kind, part.parameter, spec), spec)
         if profile is not None:
             checks += boss_walls(name, profile, spec)
-        printed.append(PrintedPart(part, mesh, pose, part_settings(name, spec, settings), tuple(checks)))
+        laid = in_print_frame(mesh, pose)
+        support = support_need(laid, settings.layer_height_mm, settings.layer_height_mm, settings.line_width_mm)
+        printed.append(PrintedPart(part, mesh, pose, part_settings(name, spec, settings), support, tuple(checks),
+                                   laid))
     plates = arrange(_footprints(printed), spec.printer_bed_mm, spec.printer_name)
     for plate in plates:
         check_plate(plate, _footprints(printed), spec.printer_bed_mm)
@@ -92,10 +126,26 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def _write_part(pp: PrintedPart, folder: Path, formats: tuple[str, ...]) -> dict[str, dict[str, str]]:
+def profiles(printed: list[PrintedPart], spec: RobotSpec, settings: PrintSettings) -> dict[str, dict[str, str]]:
+    """Setting group -> its whole PrusaSlicer config; every part of a group has the same options."""
+    out: dict[str, dict[str, str]] = {}
+    for pp in printed:
+        config = prusa_profile(pp.settings, pp.support.needs_support, spec, settings)
+        if pp.profile in out and out[pp.profile] != config:  # pragma: no cover - a group is its options
+            raise RuntimeError(f"{pp.part.name}: profile {pp.profile} has other options than its group's")
+        out[pp.profile] = config
+    return out
+
+
+def _project(config: dict[str, str], what: str) -> str:
+    return project_config_text(config, f"Dogger export: PrusaSlicer project config of {what}")
+
+
+def _write_part(pp: PrintedPart, folder: Path, formats: tuple[str, ...],
+                configs: dict[str, dict[str, str]]) -> dict[str, dict[str, str]]:
     import cadquery as cq
 
-    from printable.threemf import Object3MF, write_3mf
+    from printable.threemf import Object3MF, Volume3MF, write_3mf
 
     files = {}
     stem = pp.part.name
@@ -104,46 +154,55 @@ def _write_part(pp: PrintedPart, folder: Path, formats: tuple[str, ...]) -> dict
         if fmt == "step":  # the design (joint) frame, for CAD
             cq.exporters.export(cq.Workplane().add(pp.part.solid.solid), str(path), exportType="STEP")
         elif fmt == "3mf":
-            write_3mf(path, [Object3MF(stem, pp.print_mesh, np.eye(4), prusa_object_settings(pp.settings))])
+            obj = Object3MF(stem, (Volume3MF.of(stem, pp.print_mesh),), pp.options)
+            write_3mf(path, [obj], _project(configs[pp.profile], f"{stem} ({pp.profile})"))
         else:
             pp.print_mesh.export(path, file_type=fmt)
         files[fmt] = {"path": path.name, "sha256": _sha256(path), "frame": "joint" if fmt == "step" else "print"}
     return files
 
 
-def _write_plates(printed: list[PrintedPart], plates: list[Plate], folder: Path,
-                  spec: RobotSpec) -> list[dict]:
-    """One 3MF per plate; each object is the part's print-pose mesh re-centred at the bed origin and
-    placed by its build transform."""
-    from printable.threemf import Object3MF, write_3mf
+def _write_plates(printed: list[PrintedPart], plates: list[Plate], folder: Path, spec: RobotSpec,
+                  configs: dict[str, dict[str, str]]) -> list[dict]:
+    """One 3MF per plate: one object holding a volume per copy, each the part's print-pose mesh moved to
+    its place on the plate (so PrusaSlicer's command line, which arranges objects, keeps the layout),
+    with the part's region options; the object carries the options PrusaSlicer takes per object
+    (support on where any of its parts needs it); the project config is the profile of the plate's
+    first part by name."""
+    from printable.threemf import Object3MF, Volume3MF, write_3mf
 
     by_name = {pp.part.name: pp for pp in printed}
-    centred = {}
-    for name, pp in by_name.items():
-        mesh = pp.print_mesh
-        mesh.apply_translation([-spec.printer_bed_mm[0] / 2, -spec.printer_bed_mm[1] / 2, 0.0])
-        centred[name] = mesh
+    centre = np.eye(4)
+    centre[:2, 3] = [-spec.printer_bed_mm[0] / 2, -spec.printer_bed_mm[1] / 2]
     (folder / "plates").mkdir()
     out = []
     for plate in plates:
-        objects = [Object3MF(p.name, centred[p.part], p.transform(), prusa_object_settings(by_name[p.part].settings))
-                   for p in plate.placements]
+        parts = [by_name[p.part] for p in plate.placements]
+        volumes = tuple(Volume3MF.of(p.name, pp.print_mesh, {k: v for k, v in pp.options.items() if k not in OBJECT_KEYS},
+                                     p.transform() @ centre)
+                        for p, pp in zip(plate.placements, parts))
+        support = any(pp.support.needs_support for pp in parts)
+        base = min(parts, key=lambda pp: (pp.support.needs_support != support, pp.part.name))
+        config = dict(configs[base.profile])
+        obj_options = {k: v for k, v in base.options.items() if k in OBJECT_KEYS}
+        name = Path(plate.file).stem
         path = folder / plate.file
-        write_3mf(path, objects)
+        write_3mf(path, [Object3MF(name, volumes, obj_options)], _project(config, f"plate {name}"))
         out.append({"file": plate.file, "sha256": _sha256(path), "material": plate.material,
+                    "profile": base.profile, "support": support,
+                    "printed_mass_g": sum(pp.part.moments.mass * 1e3 for pp in parts),
                     "objects": [{"name": p.name, "part": p.part, "leg": p.leg,
                                  "centre_mm": list(p.centre_mm), "turned_90deg": p.turned}
                                 for p in plate.placements]})
     return out
 
 
-def _write_configs(printed: list[PrintedPart], folder: Path, spec: RobotSpec,
-                   settings: PrintSettings) -> dict[str, str]:
+def _write_configs(configs: dict[str, dict[str, str]], folder: Path) -> dict[str, str]:
     out = {}
-    for material in sorted({pp.part.material for pp in printed}):
-        path = folder / f"prusaslicer_{material}.ini"
-        path.write_text(prusa_config(material, spec, settings))
-        out[material] = path.name
+    for group, config in sorted(configs.items()):
+        path = folder / f"prusaslicer_{group}.ini"
+        path.write_text(ini_text(config, f"PrusaSlicer profile {group}: the parts whose manifest entry names it"))
+        out[group] = path.name
     return out
 
 
@@ -161,9 +220,11 @@ def _print_entry(pp: PrintedPart, plates: list[dict]) -> dict:
         "bed_face_area_mm2": pose.bed_face_area_mm2,
         "print_to_joint_frame_mm": (pose.part_from_print.round(9) + 0.0).tolist(),
         "bbox_mm": pose.extents_mm.tolist(),
-        "needs_support": pose.needs_support, "support": pose.support_reason(),
+        "needs_support": pp.support.needs_support, "support": pp.support.reason(),
+        "support_detail": pp.support.as_dict(),
         "settings": pp.settings.as_dict(),
-        "slicer_object_settings": prusa_object_settings(pp.settings),
+        "slicer_profile": f"prusaslicer_{pp.profile}.ini",
+        "slicer_object_settings": pp.options,
         "plates": [{"file": p["file"], "object": o["name"]} for p in plates for o in p["objects"]
                    if o["part"] == pp.part.name],
     }
@@ -219,10 +280,11 @@ def export_design(design: Design, out: Path, *, formats: tuple[str, ...] = FORMA
     out = Path(out)
     check_output_dir(out, force)
     printed, global_checks, plates = prepare(design, spec, settings)
+    groups = profiles(printed, spec, settings)
     with staged_dir(out) as tmp:
-        files = {pp.part.name: _write_part(pp, tmp, formats) for pp in printed}
-        plate_entries = _write_plates(printed, plates, tmp, spec)
-        configs = _write_configs(printed, tmp, spec, settings)
+        files = {pp.part.name: _write_part(pp, tmp, formats, groups) for pp in printed}
+        plate_entries = _write_plates(printed, plates, tmp, spec, groups)
+        configs = _write_configs(groups, tmp)
         data = manifest(design, spec, settings, printed, files, global_checks, plate_entries, configs)
         (tmp / "manifest.json").write_text(json.dumps(data, indent=2) + "\n")
     return data

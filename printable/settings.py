@@ -136,21 +136,59 @@ def prusa_object_settings(ps: PartSettings) -> dict[str, str]:
     return out | MATERIAL_SPEEDS.get(ps.material, {})
 
 
-def prusa_config(material: str, spec: RobotSpec, settings: PrintSettings) -> str:
-    """A PrusaSlicer config (.ini, `--load`) with the printer, the filament and the print-wide options
-    the masses assume; the per-part options travel in the 3MF files."""
+# Temperatures of each material's filament (°C): first layer, other layers; bed first layer, other layers.
+# PrusaSlicer's generic filament profiles' values (Generic PLA, Generic PETG, Generic FLEX).
+FILAMENT_TEMPERATURES = {"PLA": (215, 210, 60, 60), "PETG": (240, 250, 85, 90), "TPU": (240, 240, 50, 50)}
+TPU_FIRST_LAYER_SPEED = "15"
+# PrusaSlicer's automatic supports, as `printable.orient.support_need` reproduces them.
+SUPPORT_ON = {"support_material": "1", "support_material_auto": "1", "support_material_threshold": "0",
+              "dont_support_bridges": "1"}
+SUPPORT_OFF = {"support_material": "0"}
+# Options PrusaSlicer applies per object (the rest of a part's options are per region: per volume).
+OBJECT_KEYS = ("layer_height", "extrusion_width", "support_material", "support_material_auto",
+               "support_material_threshold", "dont_support_bridges")
+
+
+def profile_name(ps: PartSettings, support: bool) -> str:
+    """The profile (setting group) of a part: its material, `_solid` when printed solid, `_support`
+    when it needs support: `PETG`, `PLA_solid`, `PLA_solid_support`, ..."""
+    return ps.material + ("_solid" if ps.solid else "") + ("_support" if support else "")
+
+
+def part_options(ps: PartSettings, support: bool) -> dict[str, str]:
+    """Every option that is the part's own: its object settings and its support."""
+    return prusa_object_settings(ps) | (SUPPORT_ON if support else SUPPORT_OFF)
+
+
+def filament_options(material: str, spec: RobotSpec) -> dict[str, str]:
+    first, other, bed_first, bed = FILAMENT_TEMPERATURES.get(material, FILAMENT_TEMPERATURES["PLA"])
+    return {"filament_type": material, "filament_diameter": _num(FILAMENT_DIAMETER_MM),
+            "filament_density": _num(spec.materials[material] / 1000.0),
+            "first_layer_temperature": str(first), "temperature": str(other),
+            "first_layer_bed_temperature": str(bed_first), "bed_temperature": str(bed)}
+
+
+def printer_options(spec: RobotSpec, settings: PrintSettings) -> dict[str, str]:
     bx, by, bz = spec.printer_bed_mm
-    lines = {
-        "bed_shape": f"0x0,{_num(bx)}x0,{_num(bx)}x{_num(by)},0x{_num(by)}", "max_print_height": _num(bz),
-        "nozzle_diameter": _num(settings.nozzle_mm), "filament_diameter": _num(FILAMENT_DIAMETER_MM),
-        "filament_type": material, "filament_density": _num(spec.materials[material] / 1000.0),
-        "layer_height": _num(settings.layer_height_mm), "first_layer_height": _num(settings.layer_height_mm),
-        "first_layer_extrusion_width": _num(settings.line_width_mm),
-        "perimeters": str(settings.perimeters), "top_solid_layers": str(settings.top_bottom_layers),
-        "bottom_solid_layers": str(settings.top_bottom_layers), "fill_density": f"{_num(settings.infill * 100)}%",
-        "skirts": "0", "brim_width": "0", "support_material": "0",
-    }
-    lines |= {k: _num(settings.line_width_mm) for k in WIDTH_KEYS} | MODEL_ASSUMES
-    head = (f"# PrusaSlicer config for the {material} parts of a Dogger export: the printer bed and the\n"
-            "# settings the manifest's printed masses assume (per-part options are in each 3MF).\n")
-    return head + "".join(f"{k} = {v}\n" for k, v in lines.items())
+    return {"printer_technology": "FFF", "printer_notes": f"Dogger export: {spec.printer_name}",
+            "bed_shape": f"0x0,{_num(bx)}x0,{_num(bx)}x{_num(by)},0x{_num(by)}", "max_print_height": _num(bz),
+            "nozzle_diameter": _num(settings.nozzle_mm), "use_relative_e_distances": "1"}
+
+
+def prusa_profile(ps: PartSettings, support: bool, spec: RobotSpec, settings: PrintSettings) -> dict[str, str]:
+    """The whole config one setting group slices with: printer (bed shape, nozzle), filament (density,
+    temperatures) and print settings, the part's own options included; no skirt or brim (the
+    manifest's masses count the parts only)."""
+    out = printer_options(spec, settings) | filament_options(ps.material, spec)
+    out |= {"first_layer_height": _num(settings.layer_height_mm),
+            "first_layer_extrusion_width": _num(settings.line_width_mm), "skirts": "0", "brim_width": "0"}
+    if ps.material == "TPU":
+        out["first_layer_speed"] = TPU_FIRST_LAYER_SPEED
+    return out | part_options(ps, support)
+
+
+def ini_text(config: dict[str, str], title: str) -> str:
+    """A PrusaSlicer config file (File > Import Config, or `--load`)."""
+    head = (f"# {title}\n# Written by the Dogger export: the printer, filament and print settings the manifest's "
+            "printed masses assume.\n")
+    return head + "".join(f"{k} = {config[k]}\n" for k in sorted(config))

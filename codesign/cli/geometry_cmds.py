@@ -49,11 +49,13 @@ def export(
 def _summary(m: dict, out: Path, elapsed: float) -> None:
     table = Table(title=f"{m['design_label']}  →  {out}", title_justify="left")
     for col, justify in (("part", "left"), ("count", "right"), ("material", "left"),
-                         ("printed g", "right"), ("solid g", "right"), ("print bbox mm", "right")):
+                         ("printed g", "right"), ("solid g", "right"), ("print bbox mm", "right"),
+                         ("slicer profile", "left")):
         table.add_column(col, justify=justify)
     for p in m["parts"]:
         table.add_row(p["name"], str(p["count"]), p["material"], f"{p['printed_mass_g']:.1f}",
-                      f"{p['solid_mass_g']:.1f}", " × ".join(f"{x:.0f}" for x in p["bbox_mm"]))
+                      f"{p['solid_mass_g']:.1f}", " × ".join(f"{x:.0f}" for x in p["bbox_mm"]),
+                      p["print"]["slicer_profile"])
     console.print(table)
     mass = m["mass"]
     ps = m["print_settings"]
@@ -66,8 +68,8 @@ def _summary(m: dict, out: Path, elapsed: float) -> None:
     )
     plates = ", ".join(f"{p['file']} ({len(p['objects'])})" for p in m["plates"])
     support = [p["name"] for p in m["parts"] if p["print"]["needs_support"]]
-    console.print(f"parts lie on their largest face, centred on the bed; support needed: "
-                  f"{', '.join(support) or 'none'} · plates: {plates}")
+    console.print(f"parts lie on their largest face, centred on the bed; support needed (as PrusaSlicer finds "
+                  f"it; their profiles turn it on): {', '.join(support) or 'none'} · plates: {plates}")
 
 
 def register(app: typer.Typer) -> None:

@@ -128,7 +128,8 @@ def test_parts_lie_on_their_largest_face_centred_on_the_bed(exported):
         assert mesh.area_faces[on_bed].sum() == pytest.approx(p["print"]["bed_face_area_mm2"], rel=1e-5)
         # The face on the bed is the largest flat face: the profile (or the ring of the pad/wheel).
         assert mesh.area_faces[on_bed].sum() > 0.4 * mesh.area / 2 - 1e-9 or p["name"] == "foot_pad"
-        assert p["print"]["needs_support"] is False
+        # PrusaSlicer's overhang rule finds the wheel's upper flange, a 2 mm ledge over the wire groove.
+        assert p["print"]["needs_support"] is (p["name"] == "spring_wheel"), p["print"]["support"]
         assert p["files"]["stl"]["frame"] == "print" and p["files"]["step"]["frame"] == "joint"
     thigh = next(p for p in manifest["parts"] if p["name"] == "thigh")
     assert thigh["print"]["bed_face_area_mm2"] > 2000  # the issue's thigh stood on 12–30 mm²
@@ -149,8 +150,8 @@ def test_print_to_joint_transform_puts_the_holes_on_the_joint_frames(exported):
         assert np.sum(np.abs(r - 5.0) < 1e-3) >= 16  # the 10 mm bearing seat rings the joint frame
 
 
-def test_plates_hold_the_whole_robot_with_per_object_settings(exported):
-    from printable.threemf import read_object_settings
+def test_plates_hold_the_whole_robot_with_per_part_settings(exported):
+    from printable.threemf import read_project_config, read_settings, read_volumes
 
     out, manifest, _ = exported
     bed = _bed()
@@ -159,8 +160,15 @@ def test_plates_hold_the_whole_robot_with_per_object_settings(exported):
     on_plates = {}
     for plate in manifest["plates"]:
         path = out / plate["file"]
-        settings = read_object_settings(path)
-        scene = trimesh.load(path)
+        settings = read_settings(path)
+        volumes = read_volumes(path)
+        project = read_project_config(path)
+        # The plate's project config: printer, filament and print settings, so it slices as it is.
+        assert project["bed_shape"] == "0x0,250x0,250x210,0x210" and project["nozzle_diameter"] == "0.4"
+        assert float(project["filament_density"]) == pytest.approx(default_spec().materials[plate["material"]] / 1e3)
+        assert int(project["temperature"]) >= 200 and int(project["bed_temperature"]) >= 50
+        assert project["skirts"] == "0" and project["support_material"] == ("1" if plate["support"] else "0")
+        assert set(volumes) == {o["name"] for o in plate["objects"]}  # one object, a volume per copy
         boxes = []
         for o in plate["objects"]:
             assert material[o["part"]] == plate["material"]
@@ -171,14 +179,16 @@ def test_plates_hold_the_whole_robot_with_per_object_settings(exported):
             assert s["fill_density"] == want and s["perimeters"] == "3" and s["top_solid_layers"] == "4"
             if o["part"] == "foot_pad":
                 assert float(s["perimeter_speed"]) <= 25  # TPU's own settings
-            geom = scene.geometry[o["name"]]
-            node = next(n for n in scene.graph.nodes_geometry if scene.graph[n][1] == o["name"])
-            box = trimesh.transform_points(geom.vertices, scene.graph[node][0])
-            lo, hi = box.min(0), box.max(0)
+            tri = volumes[o["name"]].reshape(-1, 3)
+            lo, hi = tri.min(0), tri.max(0)
             assert np.all(lo[:2] >= -1e-6) and np.all(hi[:2] <= bed[:2] + 1e-6) and lo[2] == pytest.approx(0, abs=1e-6)
+            assert (lo[:2] + hi[:2]) / 2 == pytest.approx(o["centre_mm"], abs=1e-4)
             for other in boxes:
                 assert not (np.all(lo[:2] < other[1][:2]) and np.all(other[0][:2] < hi[:2])), o["name"]
             boxes.append((lo, hi))
+        mass = sum(next(p for p in manifest["parts"] if p["name"] == o["part"])["printed_mass_g"]
+                   for o in plate["objects"])
+        assert plate["printed_mass_g"] == pytest.approx(mass)
     assert on_plates == counts
     listed = {p["name"]: len(p["print"]["plates"]) for p in manifest["parts"]}
     assert listed == counts
@@ -186,6 +196,57 @@ def test_plates_hold_the_whole_robot_with_per_object_settings(exported):
     assert clamp["print"]["settings"] | {"density_g_cm3": 1.24} == {
         "material": "PLA", "density_g_cm3": 1.24, "solid": True, "layer_height_mm": 0.2, "line_width_mm": 0.45,
         "perimeters": 3, "top_bottom_layers": 4, "infill": 1.0}
+
+
+def test_a_profile_per_setting_group_named_per_part(exported):
+    """Parts of one material that print differently get their own profile; each profile is a whole
+    PrusaSlicer config with the part's own options, and each part's 3MF carries it."""
+    from printable.threemf import read_project_config
+
+    out, manifest, _ = exported
+    profile = {p["name"]: p["print"]["slicer_profile"] for p in manifest["parts"]}
+    assert profile["thigh"] == profile["knee_crank"] == "prusaslicer_PETG.ini"
+    assert profile["wire_clamp"] == "prusaslicer_PLA_solid.ini"
+    assert profile["spring_wheel"] == "prusaslicer_PLA_solid_support.ini"
+    assert profile["foot_pad"] == "prusaslicer_TPU.ini"
+    assert sorted(manifest["slicer_configs"].values()) == sorted(set(profile.values()))
+    assert sorted(p.name for p in out.glob("*.ini")) == sorted(set(profile.values()))
+    for p in manifest["parts"]:
+        ini = dict(line.split(" = ", 1) for line in (out / profile[p["name"]]).read_text().splitlines()
+                   if " = " in line and not line.startswith("#"))
+        for key, value in p["print"]["slicer_object_settings"].items():
+            assert ini[key] == value, (p["name"], key)
+        assert read_project_config(out / p["files"]["3mf"]["path"]) == ini
+    tpu = dict(line.split(" = ", 1) for line in (out / "prusaslicer_TPU.ini").read_text().splitlines() if " = " in line)
+    assert float(tpu["perimeter_speed"]) <= 25 and float(tpu["first_layer_speed"]) <= 25
+    solid = dict(line.split(" = ", 1) for line in (out / "prusaslicer_PLA_solid.ini").read_text().splitlines()
+                 if " = " in line)
+    assert solid["fill_density"] == "100%" and solid["fill_pattern"] == "rectilinear"
+
+
+def test_fewest_plates_the_bed_allows(exported):
+    """Every material on as many plates as its footprints' area needs at least (the issue's design had
+    a third PETG plate whose parts fit the second's empty strip)."""
+    import math
+
+    from printable.plates import GAP_MM, arrange, check_plate
+
+    bed = tuple(default_spec().printer_bed_mm)
+    issue = {"thigh": ("PETG", 4, (107.45, 39.98)), "shank": ("PETG", 4, (164.66, 19.98)),
+             "foot": ("PETG", 4, (149.40, 18.00)), "parallel_bar": ("PETG", 4, (159.66, 14.00)),
+             "knee_rod": ("PETG", 4, (92.08, 14.00)), "knee_crank": ("PETG", 4, (42.20, 39.99)),
+             "foot_pad": ("TPU", 4, (39.99, 39.98)), "spring_wheel": ("PLA", 4, (21.29, 21.29)),
+             "wire_clamp": ("PLA", 4, (22.6, 8.0))}
+    d1star = {p["name"]: (p["material"], p["count"], tuple(p["bbox_mm"][:2])) for p in exported[1]["parts"]}
+    for footprints in (issue, d1star):
+        plates = arrange(footprints, bed, "test printer")
+        for plate in plates:
+            check_plate(plate, footprints, bed)
+        for material in {m for m, _, _ in footprints.values()}:
+            area = sum(np.prod(np.add(e, GAP_MM)) * c for m, c, e in footprints.values() if m == material)
+            assert sum(p.material == material for p in plates) == math.ceil(area / (bed[0] * bed[1])), material
+    assert [p.file for p in arrange(issue, bed, "x")] == ["plates/PETG_1.3mf", "plates/PETG_2.3mf",
+                                                           "plates/PLA_1.3mf", "plates/TPU_1.3mf"]
 
 
 BAD_SETTINGS = [
@@ -256,12 +317,16 @@ def test_export_help_shows_the_print_table():
 
 
 SLICER = shutil.which("prusa-slicer")
+needs_slicer = pytest.mark.skipif(SLICER is None, reason="prusa-slicer is not installed (.ci/run installs it "
+                                                         "from Debian)")
 
 
-@pytest.mark.skipif(SLICER is None, reason="prusa-slicer is not installed (.ci/run installs it from Debian)")
-def test_masses_match_prusaslicer_for_a_named_and_a_random_design(exported, tmp_path):
-    """Every part as exported (print pose, per-object settings, the export's config), sliced: the
-    filament estimate is within 3 % of the manifest's printed mass. (~65 s of CPU: ~35 s on 2 cores.)"""
+@needs_slicer
+def test_parts_sliced_with_the_profile_the_manifest_names(exported, tmp_path):
+    """As a user runs it: `prusa-slicer --export-gcode --load <the part's profile> <part>.stl` for d1*, and
+    `prusa-slicer --export-gcode <part>.3mf` (nothing else) for a random design: every part's filament
+    is within 3 % of its printed mass; support material (removed after printing, not in that mass)
+    comes exactly for the parts the manifest says need it. (~60 s of CPU on 2 cores.)"""
     from printable.slicer_check import compare
 
     rng = np.random.default_rng(19)
@@ -269,7 +334,62 @@ def test_masses_match_prusaslicer_for_a_named_and_a_random_design(exported, tmp_
                     round(float(rng.uniform(0, 10)), 1))
     export_design(random, tmp_path / "random", formats=("3mf",))
     same = ("foot_pad", "knee_crank")  # the same part in every design: sliced once
-    rows = compare(exported[0], SLICER) + compare(tmp_path / "random", SLICER, skip=same)
+    rows = compare(exported[0], SLICER) + compare(tmp_path / "random", SLICER, skip=same, fmt="3mf")
     assert len(rows) == 16 and {r["part"] for r in rows[9:]} == {r["part"] for r in rows[:9]} - set(same)
     worst = max(rows, key=lambda r: abs(r["ratio"] - 1))
     assert abs(worst["ratio"] - 1) < 0.03, worst
+    for r in rows:
+        assert (r["support_g"] > 0.05) is r["needs_support"], r
+    wheel = next(r for r in rows if r["part"] == "spring_wheel")
+    assert wheel["profile"] == "prusaslicer_PLA_solid_support.ini"
+
+
+@needs_slicer
+def test_support_need_is_what_prusaslicer_supports(exported, tmp_path):
+    """Every part of d1* sliced with automatic supports forced on: PrusaSlicer supports exactly the
+    parts the manifest says need support, and the foot pad too once its layers are 0.3 mm (its 45°
+    chamfer then steps 0.3 mm a layer, more than half the 0.45 mm perimeter). (~30 s.)"""
+    import subprocess
+
+    from printable.slicer_check import read_gcode
+
+    out, manifest, _ = exported
+    said = {}
+    for p in manifest["parts"]:
+        gcode = tmp_path / f"{p['name']}.gcode"
+        run = subprocess.run([SLICER, "--export-gcode", "--load", str(out / p["print"]["slicer_profile"]),
+                              "--support-material", "--support-material-auto", "-o", str(gcode),
+                              str(out / p["files"]["stl"]["path"])], capture_output=True, text=True, timeout=300)
+        assert run.returncode == 0, run.stderr[-300:]
+        said[p["name"]] = read_gcode(gcode).support_grams(p["print"]["settings"]["density_g_cm3"]) > 0.01
+    assert said == {p["name"]: p["print"]["needs_support"] for p in manifest["parts"]}
+    assert [n for n, s in said.items() if s] == ["spring_wheel"]
+    f = tmp_path / "coarse.toml"
+    f.write_text("[print]\nlayer_height = 0.3\n")
+    from printable.settings import load_print_settings
+
+    coarse = export_design(Design.named("d1n"), tmp_path / "coarse", formats=("stl",),
+                           settings=load_print_settings(f))
+    pad = next(p for p in coarse["parts"] if p["name"] == "foot_pad")
+    assert pad["print"]["needs_support"] and pad["print"]["slicer_profile"] == "prusaslicer_TPU_support.ini"
+    gcode = tmp_path / "pad.gcode"
+    subprocess.run([SLICER, "--export-gcode", "--load", str(tmp_path / "coarse" / pad["print"]["slicer_profile"]),
+                    "-o", str(gcode), str(tmp_path / "coarse" / "foot_pad.stl")], capture_output=True, timeout=300)
+    assert read_gcode(gcode).support_grams(1.21) > 0.01
+
+
+@needs_slicer
+def test_plates_slice_with_nothing_else_and_keep_their_layout(exported):
+    """`prusa-slicer --export-gcode plates/<plate>.3mf`, nothing else: exit 0 (the 3MF has its bed,
+    nozzle, filament and settings), every extrusion of the parts on the footprints the manifest gives
+    (PrusaSlicer kept the layout), and the parts' filament within 3 % of their manifest masses.
+    (~60 s on 2 cores.)"""
+    from printable.slicer_check import compare_plates
+
+    rows = compare_plates(exported[0], SLICER)
+    assert [r["part"] for r in rows] == ["plates/PETG_1.3mf", "plates/PETG_2.3mf", "plates/PLA_1.3mf",
+                                         "plates/TPU_1.3mf"]
+    for r in rows:
+        assert r["extrusions"] > 1000 and r["off_footprint"] == 0, r
+        assert abs(r["ratio"] - 1) < 0.03, r
+        assert (r["support_g"] > 0.05) is r["needs_support"] is (r["material"] == "PLA"), r
