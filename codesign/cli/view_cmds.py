@@ -1,6 +1,7 @@
 """`dogger view`: MuJoCo's viewer on any design at its `home` keyframe, optionally walking under a policy.
 
     dogger view d1n                                   # the design standing at home (viewer window)
+    dogger view --design d1n                          # the same (as `dogger export --design`)
     dogger view 1.1,0.8,1.2,30,5 --policy runs/quick  # the universal policy on this design; keys steer
     dogger view bundle/task1 --schedule task1         # a bundle walking a task's commands
     dogger view d1n --policy runs/quick --video d1n.gif --seconds 8   # offscreen: an animated GIF
@@ -10,7 +11,10 @@ controls), whatever the model's default pose. With a policy, the bundle's ONNX r
 runtime on emulated motors, as `dogger robot sim` runs it, and the viewer shows its physics. Keys
 (viewer window): arrow up/down vx ±0.1 m/s, arrow left/right yaw ±0.2 rad/s, comma/period vy ±0.1 m/s,
 space stops. Without a display (no DISPLAY/WAYLAND_DISPLAY) or with --video, it runs offscreen for
---seconds and writes a GIF (the report's renderer, MUJOCO_GL egl or osmesa).
+--seconds and writes a GIF (the report's renderer, MUJOCO_GL egl or osmesa) that plays in real time
+(its frames' durations add up to the simulated seconds). Offscreen, a policy walks forward at
+`DEFAULT_VX` unless --vx or --schedule says otherwise; without a policy the design stands, and the
+command says so.
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ from codesign.cli._common import console, err_console, refusals
 HOME_KEY = "home"
 VX_STEP, VY_STEP, YAW_STEP = 0.1, 0.1, 0.2
 VIDEO_FPS = 20
+DEFAULT_VX = 0.5  # m/s: the offscreen walk when neither --vx nor --schedule is given (clipped to the bundle's bounds)
 
 
 class ViewError(ValueError):
@@ -47,6 +52,8 @@ class ViewResult:
     torso_height_m: float  # free joint z at the end
     displacement_m: tuple[float, float]  # torso x, y moved from the start
     video: str | None
+    frames: int = 0  # in the GIF
+    frame_ms: tuple[int, ...] = ()  # each GIF frame's duration; they add up to `seconds`
 
 
 def has_display(environ: dict[str, str] | None = None) -> bool:
@@ -177,26 +184,28 @@ def run_offscreen(scene: Path, bundle, *, seconds: float, vx: float = 0.0, sched
         home_reset(model, data)
         home = data.qpos.copy()
         start = data.qpos.copy()
-        every = max(1, int(round(1.0 / (VIDEO_FPS * model.opt.timestep))))
         n = int(round(seconds / model.opt.timestep))
         for i in range(n + 1):
-            if i % every == 0:
+            if float(data.time) >= len(times) / VIDEO_FPS - 1e-9 and i < n:
                 frames.append(data.qpos.copy())
                 times.append(float(data.time))
             if i < n:
                 mujoco.mj_step(model, data)
         end = data.qpos.copy()
+        end_time = float(data.time)
     else:
         from robot.mujoco_plant import MujocoPlant
         from robot.sim import simulate
 
         class Recording(MujocoPlant):
+            """Keeps the first state at or after each 1/VIDEO_FPS s of simulated time."""
+
             t = 0.0
 
             def step(self, step_dt: float) -> None:
                 super().step(step_dt)
                 self.t += step_dt
-                if not times or self.t - times[-1] >= 1.0 / VIDEO_FPS - 1e-9:
+                if self.t >= len(times) / VIDEO_FPS - 1e-9:
                     frames.append(self.data.qpos.copy())
                     times.append(self.t)
 
@@ -209,15 +218,22 @@ def run_offscreen(scene: Path, bundle, *, seconds: float, vx: float = 0.0, sched
         times.append(0.0)
         simulate(bundle, _schedule(bundle, schedule, vx, seconds), seconds, plant=plant)
         end = plant.data.qpos.copy()
+        end_time = plant.t
+        if times[-1] >= end_time - 1e-9 and len(times) > 1:  # the last state closes the last frame
+            frames.pop()
+            times.pop()
+    from codesign.study.render import gif_durations_ms
+
+    durations = gif_durations_ms(times, end_time)
     written = None
     if video is not None:
-        written = _write_video(scene, frames, times, Path(video).resolve())
-    return ViewResult(seconds=float(times[-1]), start_qpos=start.tolist(), home_qpos=home.tolist(),
+        written = _write_video(scene, frames, times, durations, Path(video).resolve())
+    return ViewResult(seconds=end_time, start_qpos=start.tolist(), home_qpos=home.tolist(),
                       torso_height_m=float(end[2]), displacement_m=(float(end[0] - start[0]), float(end[1] - start[1])),
-                      video=written)
+                      video=written, frames=len(frames), frame_ms=tuple(durations))
 
 
-def _write_video(scene: Path, frames, times, video: Path) -> str:
+def _write_video(scene: Path, frames, times, durations: list[int], video: Path) -> str:
     from codesign.study.render import render_all
 
     if video.suffix.lower() != ".gif":
@@ -225,6 +241,7 @@ def _write_video(scene: Path, frames, times, video: Path) -> str:
     job = {"items": [{"scene": str(scene), "frames": [frames[0].tolist()], "out": str(video.with_suffix(".png")),
                       "width": 480, "height": 360, "gif": str(video), "gif_frames": [f.tolist() for f in frames],
                       "gif_labels": [f"t = {t:.1f} s" for t in times], "gif_fps": VIDEO_FPS,
+                      "gif_durations_ms": durations,
                       "gif_width": 480, "gif_height": 360}]}
     with tempfile.TemporaryDirectory() as tmp:
         backend, errors = render_all(job, Path(tmp) / "job.json")
@@ -285,19 +302,29 @@ def run_window(scene: Path, bundle, *, schedule: Optional[str], vx: float, secon
 
 
 def view(
-    target: str = typer.Argument(..., help="A design (d1n, d2n, d1star, d2star or λ1,λ2,λ3,ø,o), a scene.xml, "
-                                           "a model folder or a bundle."),
+    target: Optional[str] = typer.Argument(None, help="A design (d1n, d2n, d1star, d2star or λ1,λ2,λ3,ø,o), a "
+                                                      "scene.xml, a model folder or a bundle."),
+    design: Optional[str] = typer.Option(None, "--design", "-d", help="The same as TARGET (as `dogger export "
+                                                                      "--design` takes it)."),
     policy: Optional[Path] = typer.Option(None, "--policy", help="A policy run folder or checkpoint (or a bundle "
                                                                  "built for this design): it walks the design."),
     schedule: Optional[str] = typer.Option(None, "--schedule", help="Commands from a task (task1, task2 or a task "
                                                                     "TOML) instead of the keys."),
-    vx: float = typer.Option(0.0, "--vx", help="Starting forward command, m/s (offscreen: the whole run)."),
+    vx: Optional[float] = typer.Option(None, "--vx", help="Forward command, m/s: the start (window: keys steer "
+                                                          "from 0) or the whole run (offscreen: default "
+                                                          f"{DEFAULT_VX:g}, a walk)."),
     seconds: Optional[float] = typer.Option(None, "--seconds", help="Simulated seconds (default: until the window "
                                                                     "closes; offscreen 5 s)."),
     video: Optional[Path] = typer.Option(None, "--video", help="Run offscreen and write this animated .gif."),
 ) -> None:
     """MuJoCo's viewer on a design at its home keyframe, optionally walking under a policy."""
     with refusals():
+        if target is not None and design is not None:
+            raise ViewError(f"give the design once: {target!r} or --design {design!r}, not both")
+        target = target if target is not None else design
+        if target is None:
+            raise ViewError("give a design to view: dogger view D, or dogger view --design D (D: d1n, d2n, d1star, "
+                            "d2star, λ1,λ2,λ3,ø,o, a scene.xml, a model folder or a bundle)")
         if seconds is not None and not 0 < seconds <= 600:
             raise ViewError(f"--seconds = {seconds} is out of range; allowed: 0 to 600")
         if video is not None and video.suffix.lower() != ".gif":
@@ -312,11 +339,30 @@ def view(
                 if video is None:
                     err_console.print(f"no display (DISPLAY and WAYLAND_DISPLAY unset): running offscreen, "
                                       f"writing {out}")
-                r = run_offscreen(scene, bundle, seconds=seconds or 5.0, vx=vx, schedule=schedule, video=out)
+                walk = offscreen_command(bundle, vx, schedule)
+                console.print(walk[1])
+                r = run_offscreen(scene, bundle, seconds=seconds or 5.0, vx=walk[0], schedule=schedule, video=out)
                 console.print(f"{r.seconds:.1f} s from home: torso at {r.torso_height_m:.3f} m, moved "
-                              f"{r.displacement_m[0]:+.2f} m in x, {r.displacement_m[1]:+.2f} m in y → {r.video}")
+                              f"{r.displacement_m[0]:+.2f} m in x, {r.displacement_m[1]:+.2f} m in y → {r.video} "
+                              f"({r.frames} frames, {sum(r.frame_ms) / 1000:.2f} s at real time)")
                 return
-            run_window(scene, bundle, schedule=schedule, vx=vx, seconds=seconds)
+            run_window(scene, bundle, schedule=schedule, vx=vx or 0.0, seconds=seconds)
+
+
+def offscreen_command(bundle, vx: Optional[float], schedule: Optional[str]) -> tuple[float, str]:
+    """(forward command, the line saying what the offscreen run does)."""
+    if bundle is None:
+        return 0.0, ("no policy: the design stands at its home keyframe (give --policy RUN, or view a bundle, "
+                     "to walk it)")
+    if schedule:
+        return 0.0, f"walking the commands of {schedule}"
+    if vx is None:
+        hi = float(bundle.config.command_bounds.vx[1])
+        vx = min(DEFAULT_VX, hi)
+        return vx, f"walking forward at vx {vx:.2f} m/s (the offscreen default; --vx V to change, --vx 0 to stand)"
+    if vx == 0:
+        return 0.0, "vx 0: the policy holds the design standing"
+    return vx, f"walking at vx {vx:+.2f} m/s"
 
 
 def register(app: typer.Typer) -> None:

@@ -11,7 +11,7 @@ A job is JSON: ``{"items": [{"scene": ".../scene.xml", "frames": [[qpos...], ...
 ...], "gif_fps": 10, "gif_width": 480, "gif_height": 360}, ...]}``; the frames of one item are tiled
 left to right into one PNG, the free camera following the torso, each tile stamped with its label
 (optional); with "gif", the "gif_frames" are also written as an animated GIF (Pillow), one frame
-per 1/gif_fps s.
+per 1/gif_fps s, or each for its "gif_durations_ms" (`gif_durations_ms`: frames at real time).
 """
 
 from __future__ import annotations
@@ -109,8 +109,24 @@ def _render_job(job: dict) -> None:
             glabels = item.get("gif_labels") or []
             shots = [_stamp(t, glabels[i]) if i < len(glabels) else t for i, t in enumerate(shots)]
             images = [Image.fromarray(t).convert("P", palette=Image.Palette.ADAPTIVE, colors=128) for t in shots]
+            durations = item.get("gif_durations_ms") or int(round(1000.0 / float(item.get("gif_fps", 10))))
             images[0].save(item["gif"], save_all=True, append_images=images[1:], loop=0,
-                           duration=int(round(1000.0 / float(item.get("gif_fps", 10)))), optimize=True)
+                           duration=durations, optimize=True)
+
+
+def gif_durations_ms(times, end: float) -> list[int]:
+    """Each frame's duration (ms, whole hundredths of a second as GIF stores them) for frames shown
+    at simulated `times` until `end`: frame i lasts to frame i + 1, the last to `end`; rounded so
+    that the durations add up to end − times[0] (the GIF plays at real time)."""
+    import numpy as np
+
+    t = np.asarray(list(times) + [end], dtype=np.float64) - float(times[0])
+    cs = np.round(t * 100.0).astype(int)
+    out = [int(10 * d) for d in np.diff(cs)]
+    if any(d < 20 for d in out):
+        raise ValueError(f"GIF frames {min(out)} ms apart: browsers show frames under 20 ms for 100 ms; "
+                         "sample the frames further apart")
+    return out
 
 
 SECONDS_PER_FRAME = 3.0  # allowance per rendered frame (software OpenGL on a loaded 2-core machine)

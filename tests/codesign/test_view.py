@@ -88,4 +88,51 @@ def test_no_display_says_so_and_falls_back_to_a_video(tmp_path, monkeypatch):
     from PIL import Image
 
     with Image.open(tmp_path / "view_d1n.gif") as im:
-        assert im.n_frames == 7 and im.size == (480, 360)  # 0.3 s at 20 frames/s, and the first
+        assert im.n_frames == 6 and im.size == (480, 360)  # 0.3 s at 20 frames/s
+        assert _gif_ms(im) == 300  # real time: the frames' durations add up to the simulated 0.3 s
+    assert "no policy: the design stands at its home keyframe" in out
+
+
+def _gif_ms(im) -> int:
+    total = 0
+    for i in range(im.n_frames):
+        im.seek(i)
+        total += im.info["duration"]
+    return total
+
+
+def test_view_as_the_readme_writes_it_walks_offscreen_at_real_time(walker, tmp_path, monkeypatch):
+    """`dogger view --design D --policy DIR` (the README's form): offscreen it walks forward by default
+    and says so, and the GIF lasts exactly the simulated seconds."""
+    import re
+
+    from PIL import Image
+
+    work, _, _ = walker
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.chdir(tmp_path)
+    r = CliRunner().invoke(app, ["view", "--design", "d1n", "--policy", str(work / "bundle"), "--seconds", "4"])
+    out = _one_line(r.output)
+    if r.exit_code == 2 and "no offscreen OpenGL backend" in out:
+        pytest.skip(out)
+    assert r.exit_code == 0, r.output
+    assert "walking forward at vx 0.50 m/s (the offscreen default" in out
+    moved = float(re.search(r"moved ([+-][0-9.]+) m in x", out).group(1))
+    assert moved > 0.3  # 2 s of walking after the 2 s stand-up ramp, 1 m asked
+    with Image.open(tmp_path / "view_d1n.gif") as im:
+        assert _gif_ms(im) == 4000 and im.n_frames >= 60
+    r = CliRunner().invoke(app, ["view", "d1n", "--design", "d2n"])
+    assert r.exit_code == 2 and "give the design once" in _one_line(r.output)
+    r = CliRunner().invoke(app, ["view"])
+    assert r.exit_code == 2 and "give a design to view" in _one_line(r.output)
+
+
+def test_gif_durations_add_up_to_the_simulated_time():
+    from codesign.study.render import gif_durations_ms
+
+    times = [0.0, 0.06, 0.1, 0.16, 0.2, 0.26]  # a 20 ms control step sampled every 50 ms
+    assert gif_durations_ms(times, 0.3) == [60, 40, 60, 40, 60, 40]
+    assert sum(gif_durations_ms(list(np.arange(84) * 0.06), 5.04)) == 5040
+    with pytest.raises(ValueError, match="browsers show frames under 20 ms"):
+        gif_durations_ms([0.0, 0.001], 0.1)
