@@ -363,8 +363,37 @@ def write_urdf_dir(design: Design, out: Path, *, force: bool = False, meshes: bo
             text = (tmp / URDF_FILE).read_text()
             (tmp / URDF_FILE).write_text(text.replace(f'filename="{MESH_DIR}/', f'filename="package://{package}/{MESH_DIR}/'))
             summary["meshes"] = [f"package://{package}/{m}" for m in summary["meshes"]]
+            (tmp / "package.xml").write_text(package_xml(package, design))
+            (tmp / "CMakeLists.txt").write_text(cmake_lists(package, meshes))
         (tmp / "README.md").write_text(_readme(design, model, summary, printed))
     return summary | {"path": str(out / URDF_FILE)}
+
+
+def package_xml(package: str, design: Design) -> str:
+    """A ROS 2 package manifest (REP 149, format 3) for the folder: an ament_cmake package that only
+    installs its URDF and meshes, so colcon finds it and package://<package>/ resolves to its share/."""
+    return f"""<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>{package}</name>
+  <version>0.1.0</version>
+  <description>URDF and meshes of the Dogger quadruped, design {design.label()} (written by dogger urdf --package).</description>
+  <maintainer email="maintainer@example.com">the builder of this robot (put your name and e-mail here)</maintainer>
+  <license>Apache-2.0</license>
+  <buildtool_depend>ament_cmake</buildtool_depend>
+  <export>
+    <build_type>ament_cmake</build_type>
+  </export>
+</package>
+"""
+
+
+def cmake_lists(package: str, meshes: bool) -> str:
+    install = "install(FILES dogger.urdf README.md DESTINATION share/${PROJECT_NAME})\n"
+    if meshes:
+        install += "install(DIRECTORY meshes DESTINATION share/${PROJECT_NAME})\n"
+    return (f"cmake_minimum_required(VERSION 3.8)\nproject({package})\nfind_package(ament_cmake REQUIRED)\n"
+            f"{install}ament_package()\n")
 
 
 def _summary(design: Design, model, root: ET.Element, path: Path) -> dict:
@@ -379,6 +408,41 @@ def _summary(design: Design, model, root: ET.Element, path: Path) -> dict:
         "passive_joints": [j.get("name") for j in joints if j.find("mimic") is None and not _motor(j.get("name"))],
         "meshes": sorted({m.get("filename") for m in root.iter("mesh")}), "file": path.name,
     }
+
+
+def _loading(s: dict) -> str:
+    """The README's "Loading it" section, true for the folder as written (relative mesh paths, or a ROS
+    package with package:// paths)."""
+    common = f"""- Gazebo drops a link without an inertial (and the joints below it): the mimic variant's frame links
+  carry 10 mg each ({FRAME_INERTIA:g} kg·m²), 0.16 g in all, which is not in the MJCF.
+- pinocchio refuses this file's mimic form (a continuous joint mimicking a revolute one, and mimics
+  across branches); `--variant open-loop` writes the MJCF's spanning tree with plain joints, which it
+  loads: close the loops at the cut points above with its constraint models."""
+    if s["package"] is None:
+        return f"""- yourdfpy: `yourdfpy.URDF.load("{s['file']}")` (mesh paths are relative to this folder).
+- ROS: `dogger urdf --package NAME` writes this folder as a ROS 2 package (package.xml, CMakeLists.txt,
+  mesh paths package://NAME/meshes/...).
+- MuJoCo: `mujoco.MjModel.from_xml_path("{s['file']}")` reads the `<mujoco>` extension at the top
+  (keep the root link and the visuals, minimum mass of the frame links) and turns each `<mimic>` into a joint
+  equality; its torso is fixed to the world. Simulate `dogger.xml` from `dogger mjcf` instead: it has
+  the loops, spring and actuators.
+{common}"""
+    p = s["package"]
+    return f"""This folder is the ROS 2 package `{p}` (`package.xml`, format 3; `CMakeLists.txt`, ament_cmake):
+it installs `{s['file']}`, this README and `meshes/` to `share/{p}/`, where the URDF's mesh paths
+`package://{p}/meshes/...` point.
+
+- ROS 2: put the folder in a workspace's `src/` and build it: `colcon build --packages-select {p}`,
+  then `source install/setup.bash`; `ros2 pkg prefix {p}` finds it, and e.g.
+  `ros2 run robot_state_publisher robot_state_publisher --ros-args -p robot_description:="$(cat
+  $(ros2 pkg prefix {p})/share/{p}/{s['file']})"` publishes it (give the 12 motor joints' states).
+  Edit `package.xml`'s maintainer before you publish the package.
+- yourdfpy: `yourdfpy.URDF.load("{s['file']}")` finds the meshes (its default file-name handler
+  tries `package://` paths against the folders above the file).
+- MuJoCo does not load this file: it cannot resolve `package://` mesh paths. Write the folder without
+  `--package` for MuJoCo (relative mesh paths), or simulate `dogger.xml` from `dogger mjcf`, which has
+  the loops, spring and actuators.
+{common}"""
 
 
 def _readme(design: Design, model, s: dict, printed=None) -> str:
@@ -462,18 +526,7 @@ of the MJCF is therefore fixed by the two motors of its leg:
 
 ## Loading it
 
-- yourdfpy: `yourdfpy.URDF.load("{s['file']}")` (mesh paths are relative to this folder).
-- ROS: put the folder in a package and replace `meshes/` by `package://<your_package>/meshes/`.
-- MuJoCo: `mujoco.MjModel.from_xml_path("{s['file']}")` reads the `<mujoco>` extension at the top
-  (keep the root link and the visuals, minimum mass of the frame links) and turns each `<mimic>` into a joint
-  equality; its torso is fixed to the world. Simulate `dogger.xml` from `dogger mjcf` instead: it has
-  the loops, spring and actuators.
-- Gazebo drops a link without an inertial (and the joints below it): the mimic variant's frame links
-  carry 10 mg each ({FRAME_INERTIA:g} kg·m²), 0.16 g in all, which is not in the MJCF.
-- pinocchio refuses this file's mimic form (a continuous joint mimicking a revolute one, and mimics
-  across branches); `--variant open-loop` writes the MJCF's spanning tree with plain joints, which it
-  loads: close the loops at the cut points above with its constraint models.
-
+{_loading(s)}
 | link | mass (g) |
 |---|---|
 {rows}
