@@ -28,9 +28,10 @@ import numpy as np
 
 from codesign.study import state
 from codesign.study.selecting import TimeLimitReached, finite_or_none, select_task
+from codesign.study.layout import CONSISTENCY_FOLDER
 from codesign.study.spec import StudyError
 
-FOLDER = "consistency"
+FOLDER = CONSISTENCY_FOLDER
 # The thesis's spread of the five runs against the seed-0 pick (Sec. IV-D1) and the issue's goal.
 THESIS_RANGE_PCT = {"task1": (-0.03, 1.97), "task2": (1.13, 5.73)}
 GOAL_PCT = {"task1": 1.0, "task2": 2.0}
@@ -98,7 +99,7 @@ def _table(ctx, task, picks: dict[int, dict], work: Path) -> dict[str, Any]:
     """Evaluate the reference pick and every run's pick together; write the task's table files."""
     from codesign.selection.charts import bar_chart_png, radar_chart_png
     from codesign.selection.reports import ConsistencyEntry, comparison_table, consistency_table
-    from codesign.study.runner import selected_label
+    from codesign.study.layout import selected_label
     from geometry.design import Design
 
     spec = ctx.spec

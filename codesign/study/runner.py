@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from codesign.study import state
+from codesign.study.layout import selected_label  # noqa: F401  (also the stages' label for importers)
 from codesign.study.selecting import TimeLimitReached, finite_or_none
 from codesign.study.spec import POLICY_PACKAGED, StudyError, StudySpec, load_study, packaged_policy_dir
 
@@ -112,8 +113,6 @@ class Context:
         return {t.name: json.loads((self.root / "select" / f"{t.name}.json").read_text()) for t in self.tasks}
 
 
-def selected_label(task_name: str) -> str:
-    return f"{task_name}*"
 
 
 # ----- stages -------------------------------------------------------------------------------

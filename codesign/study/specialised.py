@@ -18,10 +18,11 @@ from typing import Any
 
 from codesign.study import state
 from codesign.study.selecting import TimeLimitReached, finite_or_none
+from codesign.study.layout import SPECIALISED_FOLDER, SPECIALISED_RESULT
 from codesign.study.spec import StudyError
 
-FOLDER = "specialised"
-RESULT = "specialised.json"
+FOLDER = SPECIALISED_FOLDER
+RESULT = SPECIALISED_RESULT
 # Tab. XVIII: (π_u reward, π_s reward) per design; π_u vs π_s, (π_u − π_s)/π_s, is −0.8 … +13.8 % there.
 THESIS_REWARDS = {"d1n": (251.08, 253.00), "d2n": (252.73, 252.31), "d1star": (251.52, 253.04),
                   "d2star": (248.36, 218.19)}
