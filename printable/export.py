@@ -249,8 +249,10 @@ def manifest(design: Design, spec: RobotSpec, settings: PrintSettings, printed: 
             "print": _print_entry(pp, plates),
             "checks": [dataclasses.asdict(c) for c in pp.checks],
         })
+    # Format 3 (issue 30): slicer_configs per setting group, parts[].print.slicer_profile and support_detail,
+    # plates[].profile, support and printed_mass_g.
     return {
-        "format": "dogger-print-manifest/2",
+        "format": "dogger-print-manifest/3",
         "design": design.as_dict(), "design_label": design.label(),
         "robot_spec_sha256": spec.sha256,
         "frames": {"stl": "print", "3mf": "print", "step": "joint",

@@ -15,11 +15,14 @@ Contents, in order:
      policy in the robot runtime on emulated motors, MuJoCo physics of its MJCF): a frame strip
      stamped with times and an animated GIF, with that run's distance and CoT, and a note when the
      robot did not walk; or, when no offscreen OpenGL backend works, a note saying why;
-  7. provenance: the sha256 of every file the report was built from, against stages.json;
+  7. provenance: the files stages.json records for the stages the page shows, their sha256 now
+     against the recorded one;
   8. the output files: print files, model folder, bundle (paths in the study folder, not links).
 
-Every figure is at least 1600 px wide (`DPI`), every axis has its unit, every figure a caption; the
-page links only files inside the report folder and prints no absolute path.
+Every figure is at least 1600 px wide (`DPI`), every axis has its unit, every figure a caption, every
+legend sits below its panels; the page links only files inside the report folder and prints no
+absolute path. What it shows is read from the study folder's files (`StudyFiles`, names in
+`codesign.study.layout`); its HTML is the Jinja2 templates in `templates/`.
 """
 
 from __future__ import annotations

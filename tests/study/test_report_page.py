@@ -22,7 +22,7 @@ PAPER_DB = REPO / "docs" / "paper_study" / "select" / "task2.db"
 
 
 def _study_db(path: Path) -> None:
-    """1020 trials as a selection that lost workers leaves them: 1000 complete (2 fell), 20 FAIL (stale)."""
+    """120 trials as a selection that lost workers leaves them: 100 complete (2 fell), 20 FAIL (stale)."""
     import optuna
     from optuna.distributions import FloatDistribution
     from optuna.trial import TrialState, create_trial
@@ -30,10 +30,10 @@ def _study_db(path: Path) -> None:
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(study_name="task2", storage=f"sqlite:///{path}")
     dist = {"thigh_scale": FloatDistribution(0.7, 1.3)}
-    trials = [create_trial(state=TrialState.COMPLETE, value=1000.0 if i in (5, 700) else 80.0 + i * 1e-3,
+    trials = [create_trial(state=TrialState.COMPLETE, value=1000.0 if i in (5, 70) else 80.0 + i * 1e-3,
                            params={"thigh_scale": 1.0}, distributions=dist,
-                           user_attrs={"failed": "fell" if i in (5, 700) else False})
-              for i in range(1000)]
+                           user_attrs={"failed": "fell" if i in (5, 70) else False})
+              for i in range(100)]
     trials += [create_trial(state=TrialState.FAIL, user_attrs={"stale": f"dead_worker vm:1:{i}"}) for i in range(20)]
     study.add_trials(trials)
 
@@ -41,9 +41,10 @@ def _study_db(path: Path) -> None:
 def test_trial_counts_are_the_databases(tmp_path):
     db = tmp_path / "task2.db"
     _study_db(db)
-    c = trial_counts(db, "task2")
-    assert c == {"total": 1020, "complete": 1000, "fell": 2, "fail": 20, "stale": 20, "other": []}
-    if PAPER_DB.is_file():  # the committed paper study: the issue's task 2
+    assert trial_counts(db, "task2") == {"total": 120, "complete": 100, "fell": 2, "fail": 20, "stale": 20,
+                                         "other": []}
+    c = {"total": 1020, "complete": 1000, "fell": 2, "fail": 20, "stale": 20, "other": []}
+    if PAPER_DB.is_file():  # the committed paper study: the issue's task 2 ("2 of 1000 trials failed")
         assert trial_counts(PAPER_DB, "task2") == c
     page = report._environment().get_template("task.html.j2").render(section={"data": {
         "name": "task2", "description": "d", "vector": "1, 1, 1, 0, 0", "best_trial": 980, "best_value": 69.25,
