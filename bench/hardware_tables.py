@@ -79,23 +79,16 @@ def phases(ep, commands: np.ndarray) -> dict[str, dict[str, float]]:
 def static_torques() -> str:
     """The motors' static torques at `home` (C MuJoCo, the keyframe's feed-forward, 2 s settled) and
     the 12 motors' winding loss: what standing costs each design in the model."""
-    import mujoco
-
     from geometry.design import Design
-    from mjcf_builder.build import compile_model
+    from mjcf_builder.standing import settled_torques
     from robot.energy import PowerModel
 
     pm = PowerModel()
     lines = ["| design | hip abduction N·m | hip pitch N·m | knee N·m | winding loss W |", "|---|---|---|---|---|"]
     for name in ht.DESIGNS + ("1,1,1,50,10",):
-        d = Design.named(name) if "," not in name else Design.parse(name)
-        m = compile_model(d)
-        data = mujoco.MjData(m)
-        mujoco.mj_resetDataKeyframe(m, data, mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home"))
-        for _ in range(int(round(2.0 / m.opt.timestep))):
-            mujoco.mj_step(m, data)
-        f = data.actuator_force.reshape(4, 3).mean(axis=0)
-        loss = float(((data.actuator_force / pm.torque_constant) ** 2).sum() * pm.resistance_ohm)
+        forces = settled_torques(Design.named(name) if "," not in name else Design.parse(name))
+        f = forces.mean(axis=0)
+        loss = float(((forces / pm.torque_constant) ** 2).sum() * pm.resistance_ohm)
         lines.append(f"| {name} | {f[0]:+.2f} | {f[1]:+.2f} | {f[2]:+.2f} | {loss:.1f} |")
     return "\n".join(lines)
 

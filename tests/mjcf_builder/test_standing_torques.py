@@ -8,18 +8,12 @@ import pytest
 mujoco = pytest.importorskip("mujoco")
 
 from geometry import Design  # noqa: E402
-from mjcf_builder.build import compile_model  # noqa: E402
+from mjcf_builder.standing import settled_torques  # noqa: E402
 from robot.energy import PowerModel  # noqa: E402
 
 
 def _settled_torques(name: str) -> np.ndarray:
-    d = Design.named(name) if "," not in name else Design.parse(name)
-    m = compile_model(d)
-    data = mujoco.MjData(m)
-    mujoco.mj_resetDataKeyframe(m, data, mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home"))
-    for _ in range(int(round(2.0 / m.opt.timestep))):
-        mujoco.mj_step(m, data)
-    return data.actuator_force.reshape(4, 3).copy()
+    return settled_torques(Design.named(name) if "," not in name else Design.parse(name))
 
 
 def test_hip_and_knee_hold_equal_and_opposite_static_torques_and_the_spring_relieves_both():
