@@ -277,6 +277,22 @@ def trained_table(kp: Any, kd: Any, lower: Any, upper: Any, torque_limit: float,
     }
 
 
+def training_env(policy: Any) -> Any:
+    """The EnvConfig a policy was trained with: its run folder's config.toml [env] table (the
+    folder of a checkpoint file, or the run folder); the thesis's defaults where there is none."""
+    import tomllib
+    from pathlib import Path
+
+    from codesign.env.config import EnvConfig
+
+    p = Path(policy)
+    for folder in (p, p.parent, p.parent.parent):
+        cfg = folder / "config.toml"
+        if cfg.is_file():
+            return EnvConfig.from_dict(tomllib.loads(cfg.read_text()).get("env"))
+    return EnvConfig()
+
+
 def deploy_params_from_spec(design: Any, spec: Any = None, env: Any = None) -> dict[str, Any]:
     """deploy.toml tables for `design` from the robot spec: standing pose (geometry kinematics), PD
     gains, action scales, joint ranges as q_des bounds, spring and power constants, and [trained]: what

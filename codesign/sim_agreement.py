@@ -55,7 +55,7 @@ def random_designs(n: int, seed: int = 0) -> list[Design]:
 def write_design_bundle(design: Design, out: Path, policy: Path = PACKAGED_POLICY, *, meshes: bool = False) -> Path:
     """A bundle of `policy` for `design`, as `dogger bundle` writes it (visual meshes off by default:
     they have no mass and no contacts)."""
-    from codesign.bundle import deploy_params_from_spec, write_bundle
+    from codesign.bundle import deploy_params_from_spec, training_env, write_bundle
     from codesign.evaluation import checkpoint_file
     from codesign.ppo.export import policy_arrays
     from mjcf_builder.writer import write_model_dir
@@ -63,7 +63,7 @@ def write_design_bundle(design: Design, out: Path, policy: Path = PACKAGED_POLIC
     with tempfile.TemporaryDirectory() as tmp:
         write_model_dir(design, Path(tmp) / "mjcf", meshes=meshes)
         return write_bundle(policy_arrays(checkpoint_file(policy)), design.as_vector(),
-                            deploy_params_from_spec(design), Path(tmp) / "mjcf", out, overwrite=True)
+                            deploy_params_from_spec(design, env=training_env(policy)), Path(tmp) / "mjcf", out, overwrite=True)
 
 
 def sim_bundle(bundle_dir: Path, task: Task, seed: int = 0, *, telemetry=None):

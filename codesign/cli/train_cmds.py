@@ -107,7 +107,7 @@ def bundle(
     with refusals():
         import tempfile
 
-        from codesign.bundle import deploy_params_from_spec, write_bundle
+        from codesign.bundle import deploy_params_from_spec, training_env, write_bundle
         from codesign.evaluation import checkpoint_file
         from codesign.ppo.export import policy_arrays
         from geometry import Design
@@ -119,7 +119,7 @@ def bundle(
         arrays = policy_arrays(checkpoint_file(policy))
         with tempfile.TemporaryDirectory() as tmp:
             model = write_model_dir(d, Path(tmp) / "mjcf", meshes=meshes, weighed=weighed)
-            write_bundle(arrays, d.as_vector(), deploy_params_from_spec(d), Path(tmp) / "mjcf", out, overwrite=force,
+            write_bundle(arrays, d.as_vector(), deploy_params_from_spec(d, env=training_env(policy)), Path(tmp) / "mjcf", out, overwrite=force,
                          manifest_extra={"weighed": model["weighed"]})
     console.print(f"bundle for {d.label()} → {out} (policy.onnx, deploy.toml, model/, manifest.json)")
     console.print(f"try it on emulated motors: dogger robot sim {out} --schedule task1")

@@ -107,13 +107,13 @@ def resolve(target: str, policy: Optional[Path], work: Path) -> tuple[Path, Any]
             raise ViewError(f"bundle {policy} is built for design {', '.join(f'{x:g}' for x in theirs)}, not "
                             f"{design.label()}; view the bundle itself, or pass the policy's run folder")
         return Path(bundle.model_path).parent / "scene.xml", bundle
-    from codesign.bundle import deploy_params_from_spec, write_bundle
+    from codesign.bundle import deploy_params_from_spec, training_env, write_bundle
     from codesign.evaluation import checkpoint_file
     from codesign.ppo.export import policy_arrays
     from robot.bundle import load_bundle
 
     arrays = policy_arrays(checkpoint_file(policy))
-    out = write_bundle(arrays, design.as_vector(), deploy_params_from_spec(design), work / "mjcf", work / "bundle")
+    out = write_bundle(arrays, design.as_vector(), deploy_params_from_spec(design, env=training_env(checkpoint_file(policy))), work / "mjcf", work / "bundle")
     bundle = load_bundle(out)
     return Path(bundle.model_path).parent / "scene.xml", bundle
 

@@ -265,15 +265,16 @@ def stage_export(ctx: Context, work: Path) -> dict[str, Any]:
 
 
 def stage_bundle(ctx: Context, work: Path) -> dict[str, Any]:
-    from codesign.bundle import deploy_params_from_spec, write_bundle
+    from codesign.bundle import deploy_params_from_spec, training_env, write_bundle
     from codesign.ppo.export import policy_arrays
     from robot.bundle import load_bundle
 
     arrays = policy_arrays(ctx.checkpoint())
+    env = training_env(ctx.checkpoint())  # the [trained] ranges of the policy's own randomisation
     out: dict[str, Any] = {}
     for name, sel in ctx.selected().items():
         design = _design(sel["best_design"])
-        path = write_bundle(arrays, design.as_vector(), deploy_params_from_spec(design),
+        path = write_bundle(arrays, design.as_vector(), deploy_params_from_spec(design, env=env),
                             ctx.root / "export" / name / "mjcf", work / name)
         load_bundle(path)
         ctx.say(f"  bundle {name}: {design.label()} → bundle/{name}")

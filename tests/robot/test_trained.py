@@ -114,3 +114,22 @@ def test_a_value_the_protocol_cannot_carry_is_refused_naming_entry_and_value(kit
     with pytest.raises(BundleError, match=r"control\.kp\[4\] = -30"):
         write_bundle(kit.policy_arrays(), (1.0, 1.0, 1.0, 0.0, 0.0), params, mjcf_dir, tmp_path / "b")
     assert not (tmp_path / "b").exists()  # nothing half-written
+
+
+def test_the_bundle_records_the_randomisation_the_policy_was_trained_with(tmp_path):
+    """A run folder's config.toml [env] decides the [trained] ranges (not the thesis's defaults)."""
+    pytest.importorskip("jax")
+    from codesign.bundle import deploy_params_from_spec, training_env
+    from geometry import Design
+
+    run = tmp_path / "run"
+    (run / "checkpoints").mkdir(parents=True)
+    (run / "config.toml").write_text("[env]\nkp_offset = [-5.0, 5.0]\nkd_offset = [-0.1, 0.1]\n")
+    for where in (run, run / "checkpoints" / "checkpoint_00000001.ckpt"):
+        env = training_env(where)
+        assert tuple(env.kp_offset) == (-5.0, 5.0) and tuple(env.kd_offset) == (-0.1, 0.1)
+    trained = deploy_params_from_spec(Design.named("d1n"), env=training_env(run))["trained"]
+    assert trained["kp_low"][1] == pytest.approx(40.0 - 5.0) and trained["kp_high"][1] == pytest.approx(45.0)
+    assert trained["kd_low"][2] == pytest.approx(0.9) and trained["kd_high"][2] == pytest.approx(1.1)
+    default = deploy_params_from_spec(Design.named("d1n"), env=training_env(tmp_path / "nowhere"))["trained"]
+    assert default["kp_low"][1] == pytest.approx(37.5)  # Tab. V's ±2.5 when no run config says otherwise
