@@ -69,12 +69,15 @@ def test_smoke_study_runs_every_stage_and_writes_every_output(smoke_study):
 
     study = optuna.load_study(study_name="task1", storage=f"sqlite:///{root / 'select' / 'task1.db'}")
     assert len(study.trials) == 4
-    # evaluate: the same evaluator and seed as the selection give the same CoT for the same design,
-    # although the design sits elsewhere in a padded batch (common random numbers)
+    # evaluate: the pick again, as `dogger evaluate` runs the task (unpushed: [disturbances]
+    # in_evaluation = false), beside its selection score (pushed, Sec. III-C2); the same seed and
+    # definitions of Δs and E (robot.measure), so the two differ only by the pushes and noise
     ev = json.loads((root / "evaluate" / "task1.json").read_text())
     assert list(ev["designs"]) == ["d1n", "d2n", "task1*"]
     best = next(t for t in sel["trials"] if t["number"] == sel["best_trial"])
-    assert ev["designs"]["task1*"]["cot"] == pytest.approx(best["cot"], rel=1e-9)
+    assert ev["selected"]["cot_in_select"] == pytest.approx(best["cot"], rel=1e-12)
+    assert ev["designs"]["task1*"]["cot"] != pytest.approx(best["cot"], rel=1e-6)
+    assert ev["designs"]["task1*"]["cot"] == pytest.approx(best["cot"], rel=0.5)
     assert ev["designs"]["task1*"]["vector"] == pytest.approx(sel["best_design"])
     csv = (root / "evaluate" / "task1_comparison.csv").read_text().splitlines()
     assert csv[0].startswith("design,distance_m")

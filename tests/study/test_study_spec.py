@@ -66,7 +66,7 @@ def test_task2_designs_are_evaluated_on_its_evaluation_task():
     e1, e2 = spec.load_evaluation_tasks()
     assert (e1.name, e2.name) == ("task1", "task2_eval")  # task 1 evaluates on itself
     assert e2.episode_steps == 200 and e2.payload_kg == 2.0
-    np.testing.assert_array_equal(e2.commands(0)[0], [0.3, 0.0, 0.0])  # the chosen sequence's first command
+    np.testing.assert_array_equal(e2.commands(0)[0], [0.2, 0.0, 0.0])  # the chosen sequence's first command
     full = parse_study(study_text(tasks='["task1", "task2"]', drop=("episode_steps",)))
     assert [t.episode_steps for t in full.load_evaluation_tasks()] == [6000, 6000]  # 2 minutes each
     assert [t.episode_steps for t in full.load_tasks()] == [6000, 15000]  # selection keeps 300 s
