@@ -75,7 +75,7 @@ def test_smoke_study_runs_every_stage_and_writes_every_output(smoke_study):
     ev = json.loads((root / "evaluate" / "task1.json").read_text())
     assert list(ev["designs"]) == ["d1n", "d2n", "task1*"]
     best = next(t for t in sel["trials"] if t["number"] == sel["best_trial"])
-    assert ev["selected"]["cot_in_select"] == pytest.approx(best["cot"], rel=1e-12)
+    assert ev["selected"]["cot_in_select"] == pytest.approx(sel["best_value"], rel=1e-12)
     assert ev["designs"]["task1*"]["cot"] != pytest.approx(best["cot"], rel=1e-6)
     assert ev["designs"]["task1*"]["cot"] == pytest.approx(best["cot"], rel=0.5)
     assert ev["designs"]["task1*"]["vector"] == pytest.approx(sel["best_design"])
