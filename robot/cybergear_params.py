@@ -113,26 +113,22 @@ CONFIG_PARAMS_BY_INDEX: dict[int, Param] = {p.index: p for p in CONFIG_PARAMS.va
 RUN_MODE_OPERATION, RUN_MODE_POSITION, RUN_MODE_SPEED, RUN_MODE_CURRENT = 0, 1, 2, 3
 
 
+def _lookup(name_or_index: str | int, by_name: dict, by_index: dict, what: str) -> Param:
+    table = by_index if isinstance(name_or_index, int) else by_name
+    try:
+        return table[name_or_index]
+    except KeyError:
+        raise ValueError(f"unknown CyberGear {what} {name_or_index!r}; known: {', '.join(by_name)}") from None
+
+
 def param(name_or_index: str | int) -> Param:
     """Look a parameter up by name or index; ValueError lists the known names."""
-    table = PARAMS_BY_INDEX if isinstance(name_or_index, int) else PARAMS
-    try:
-        return table[name_or_index]  # type: ignore[index]
-    except KeyError:
-        raise ValueError(
-            f"unknown CyberGear parameter {name_or_index!r}; known: {', '.join(PARAMS)}"
-        ) from None
+    return _lookup(name_or_index, PARAMS, PARAMS_BY_INDEX, "parameter")
 
 
 def config_param(name_or_index: str | int) -> Param:
     """A debugger-table entry of `CONFIG_PARAMS` by name or index; ValueError lists the known names."""
-    table = CONFIG_PARAMS_BY_INDEX if isinstance(name_or_index, int) else CONFIG_PARAMS
-    try:
-        return table[name_or_index]  # type: ignore[index]
-    except KeyError:
-        raise ValueError(
-            f"unknown CyberGear debugger-table entry {name_or_index!r}; known: {', '.join(CONFIG_PARAMS)}"
-        ) from None
+    return _lookup(name_or_index, CONFIG_PARAMS, CONFIG_PARAMS_BY_INDEX, "debugger-table entry")
 
 
 def encode_read_param(motor_id: int, p: Param, host_id: int = DEFAULT_HOST_ID) -> Frame:
