@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from geometry.design import Design
+from geometry.design import THESIS, Design
 from geometry.spec import RobotSpec
 
 
@@ -40,14 +40,12 @@ LEGS = ("FL", "FR", "RL", "RR")
 
 
 def parameter_range(kind: PartKind) -> tuple[float, float]:
-    """The range of the part's parameter as it enters `parameter_value` (scales or mm)."""
+    """The range of the part's parameter as it enters `parameter_value` (scales or mm): its bounds in
+    the thesis's design space (geometry/spaces/thesis.toml), over which the mass table is fitted."""
     if kind.parameter is None:
         return (0.0, 0.0)
-    if kind.parameter == "wheel_diameter_mm":
-        return (5.0, 50.0)
-    if kind.parameter == "spring_offset_mm":
-        return (0.0, 10.0)
-    return (0.70, 1.30)
+    p = THESIS[kind.parameter]
+    return (p.low, p.high)
 
 
 def parameter_of(kind: PartKind, design: Design) -> float:
@@ -64,5 +62,7 @@ def cad_value(kind: PartKind, parameter: float, spec: RobotSpec) -> float:
 
 
 def parts_for(design: Design) -> tuple[PartKind, ...]:
-    """The parts this design needs: no wheel and no clamp when no spring is fitted (ø = 0)."""
-    return tuple(k for k in CATALOGUE if design.has_spring or not k.needs_spring)
+    """The parts this design needs: no wheel and no clamp when no spring is fitted (ø = 0), nor any
+    part a parameter of the design's space switches off at its off value (`removes`)."""
+    absent = design.absent_parts()
+    return tuple(k for k in CATALOGUE if (design.has_spring or not k.needs_spring) and k.name not in absent)

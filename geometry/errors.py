@@ -18,6 +18,17 @@ class DesignError(GeometryError):
         self.field = field
 
 
+class DesignSpaceError(GeometryError):
+    """A design-space file that is malformed or inconsistent, or a design of another space.
+
+    The message is one line naming the file, the parameter (or constraint) and the rule broken."""
+
+    def __init__(self, message: str, *, file: str | None = None, parameter: str | None = None):
+        super().__init__(message)
+        self.file = file
+        self.parameter = parameter
+
+
 class SpecError(GeometryError):
     """The robot spec data file is missing a key, has a wrong type or an implausible value."""
 

@@ -130,11 +130,41 @@ def _positive(name: str, value: float) -> float:
     return value
 
 
-def parse_spec(text: str, *, source: str = "robot_spec.toml") -> RobotSpec:
+def _numeric_leaves(table: dict, prefix: str = "") -> dict[str, float]:
+    out: dict[str, float] = {}
+    for key, value in table.items():
+        path = f"{prefix}{key}"
+        if isinstance(value, dict):
+            out.update(_numeric_leaves(value, path + "."))
+        elif isinstance(value, (int, float)) and not isinstance(value, bool):
+            out[path] = float(value)
+    return out
+
+
+def _apply_overrides(raw: dict, overrides: dict[str, float], source: str) -> None:
+    """Set `section.key` numbers of the raw spec (a design space's `set` and `scale` drives)."""
+    known = _numeric_leaves(raw)
+    for path, value in overrides.items():
+        if path not in known:
+            raise SpecError(f"{source}: no number {path} to set (a design-space drive)")
+        *tables, key = path.split(".")
+        node = raw
+        for t in tables:
+            node = node[t]
+        node[key] = float(value)
+
+
+def parse_spec(text: str, *, source: str = "robot_spec.toml",
+               overrides: dict[str, float] | None = None) -> RobotSpec:
+    """The validated spec of `text`; `overrides` (`section.key` -> value in the file's units) set
+    numbers before validation, as a design of a space that drives them needs (`sha256` stays the
+    file's: the design's values are recorded beside it)."""
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SpecError(f"{source}: malformed TOML: {exc}") from None
+    if overrides:
+        _apply_overrides(raw, dict(overrides), source)
     for section in ("body", "legs", "linkage", "joints", "actuator", "spring", "system", "masses",
                     "materials", "print", "printer", "holes", "parts"):
         if section not in raw:
@@ -263,7 +293,29 @@ def load_print_settings(path: Path) -> PrintSettings:
     return settings
 
 
+def _default_text() -> str:
+    return resources.files("geometry").joinpath("data/robot_spec.toml").read_text()
+
+
 @functools.cache
 def default_spec() -> RobotSpec:
-    text = resources.files("geometry").joinpath("data/robot_spec.toml").read_text()
-    return parse_spec(text)
+    return parse_spec(_default_text())
+
+
+@functools.cache
+def spec_fields() -> dict[str, float]:
+    """Every number of the packaged robot spec as `section.key` -> value (file units: mm, g, rad):
+    what a design space may drive. Arrays and the [[masses]] list are not addressable."""
+    return _numeric_leaves(tomllib.loads(_default_text()))
+
+
+@functools.cache
+def _spec_with(overrides: tuple[tuple[str, float], ...]) -> RobotSpec:
+    return parse_spec(_default_text(), overrides=dict(overrides))
+
+
+def spec_with(overrides: dict[str, float]) -> RobotSpec:
+    """The packaged spec with `section.key` numbers set (cached); no overrides: `default_spec()`."""
+    if not overrides:
+        return default_spec()
+    return _spec_with(tuple(sorted((k, float(v)) for k, v in overrides.items())))
