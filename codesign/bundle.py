@@ -169,17 +169,33 @@ def _versions() -> dict[str, str]:
     return out
 
 
-def write_manifest(root: Path, config: DeployConfig, extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
-    """manifest.json: the design (and the box it must lie in), the observation layout, versions, the
-    sha256 of every file, `extra` entries (the model's weighed parts), and its own digest over all of
-    that (`robot.bundle.manifest_digest`)."""
-    from geometry.design import BOX_HIGH, BOX_LOW
+def manifest_design_space(space: Any = None) -> dict[str, Any]:
+    """The manifest's design_space entry: the box the five design numbers lie in (vector order
+    [λ1, λ2, λ3, ø, o]) and the space's name, sha256 and file. Only a space whose five parameters are
+    the five thesis quantities fits a bundle: the robot's observation carries those five numbers."""
+    from geometry.space import CORE_FIELDS, default_space
 
+    space = default_space() if space is None else space
+    cores = [p.core_field for p in space.parameters]
+    if not space.core_only or sorted(cores, key=CORE_FIELDS.index) != list(CORE_FIELDS):
+        raise BundleError(f"design space {space.name} ({space.file}) has parameters {', '.join(space.names)}: a "
+                          "bundle carries exactly the five thesis quantities λ1, λ2, λ3, ø, o")
+    order = [cores.index(f) for f in CORE_FIELDS]
+    low, high = space.box_low[order], space.box_high[order]
+    return {"low": [float(v) for v in low], "high": [float(v) for v in high], **space.record()}
+
+
+def write_manifest(root: Path, config: DeployConfig, extra: Mapping[str, Any] | None = None,
+                   space: Any = None) -> dict[str, Any]:
+    """manifest.json: the design (and the box it must lie in, with its design space's name, sha256 and
+    file; default: the thesis's), the observation layout, versions, the sha256 of every file, `extra`
+    entries (the model's weighed parts), and its own digest over all of that
+    (`robot.bundle.manifest_digest`)."""
     manifest = dict(extra or {}) | {
         "format": BUNDLE_FORMAT,
         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "design": list(config.design.vector),
-        "design_space": {"low": [float(v) for v in BOX_LOW], "high": [float(v) for v in BOX_HIGH]},
+        "design_space": manifest_design_space(space),
         "observation": config.observation.to_dict(),
         "versions": _versions(),
         "files": rb.checksums(root),
@@ -204,7 +220,7 @@ def _model_file(mjcf_dir: Path, deploy_params: Mapping[str, Any]) -> str:
 
 def write_bundle(policy_arrays: Mapping[str, Any], design_vector: Any, deploy_params: Mapping[str, Any],
                  mjcf_dir: str | Path, out_dir: str | Path, *, overwrite: bool = False,
-                 manifest_extra: Mapping[str, Any] | None = None) -> Path:
+                 manifest_extra: Mapping[str, Any] | None = None, space: Any = None) -> Path:
     """Write a bundle directory atomically and return its path.
 
     Args:
@@ -215,6 +231,7 @@ def write_bundle(policy_arrays: Mapping[str, Any], design_vector: Any, deploy_pa
       out_dir: the bundle directory to create.
       overwrite: replace an existing `out_dir`.
       manifest_extra: more manifest entries (the model's `weighed` printed parts, None if nominal).
+      space: the design's geometry DesignSpace (default: the thesis's), recorded in the manifest.
 
     Raises:
       BundleError: bad arrays or parameters, or an existing `out_dir` without `overwrite`.
@@ -224,6 +241,7 @@ def write_bundle(policy_arrays: Mapping[str, Any], design_vector: Any, deploy_pa
         raise BundleError(f"{out} exists; pass overwrite=True to replace it")
     if not mjcf.is_dir():
         raise BundleError(f"{mjcf}: MJCF directory not found")
+    manifest_design_space(space)  # refuse a space a bundle cannot carry before anything is written
     params = {k: dict(v) for k, v in deploy_params.items()}
     params.setdefault("model", {})["file"] = _model_file(mjcf, deploy_params)
     config = deploy_config(design_vector, params)
@@ -232,7 +250,7 @@ def write_bundle(policy_arrays: Mapping[str, Any], design_vector: Any, deploy_pa
         shutil.copytree(mjcf, tmp / rb.MODEL_DIR)
         (tmp / rb.POLICY_FILE).write_bytes(onnx_bytes)
         (tmp / rb.DEPLOY_FILE).write_text(config.to_toml())
-        write_manifest(tmp, config, manifest_extra)
+        write_manifest(tmp, config, manifest_extra, space)
         rb.load_bundle(tmp)
     log.info("bundle written to %s", out)
     return out
@@ -291,6 +309,26 @@ def training_env(policy: Any) -> Any:
         if cfg.is_file():
             return EnvConfig.from_dict(tomllib.loads(cfg.read_text()).get("env"))
     return EnvConfig()
+
+
+def policy_space(policy: Any) -> Any:
+    """The design space a policy was trained on: its run's config.toml [env] design_space, checked
+    against the sha256 recorded there (the thesis's for runs written before design spaces existed)."""
+    return training_env(policy).space
+
+
+def check_policy_designs(policy: Any, designs: Any) -> Any:
+    """The policy's design space, after refusing (one line, naming both spaces) any design of another."""
+    from geometry.errors import DesignSpaceError
+
+    space = policy_space(policy)
+    for d in designs:
+        if d.space != space:
+            raise DesignSpaceError(
+                f"{policy}: the policy was trained on design space {space.name} ({space.file}, sha256 "
+                f"{space.sha256[:12]}); design {d.label()} is of design space {d.space.name} ({d.space.file}, "
+                f"sha256 {d.space.sha256[:12]})")
+    return space
 
 
 def deploy_params_from_spec(design: Any, spec: Any = None, env: Any = None) -> dict[str, Any]:

@@ -78,6 +78,10 @@ def run(preset: str, out: Path, *, config_file: Path | None = None, resume: bool
     elif any(d.is_dir() and list_checkpoints(d) for d in (out, out / "checkpoints")):
         raise ConfigError(f"{out} already holds a run; pass --resume to continue it or choose another --out")
     backend_lib.require(env_cfg.backend)
+    # the run's design space, pinned by its sha256: a resume (or a bundle) of another space is refused
+    raw.setdefault("env", {})
+    raw["env"]["design_space"] = env_cfg.design_space
+    raw["env"]["design_space_sha256"] = env_cfg.space.sha256
     if env_cfg.backend == "warp" and resolve_num_devices(ppo.num_devices) != 1:
         raise ConfigError("the warp backend trains on one device (its contact pool is shared by all envs of "
                           "a call); set [ppo] num_devices = 1")

@@ -99,7 +99,7 @@ def _cad_part(kind: PartKind, design: Design, spec: RobotSpec, settings: PrintSe
 def leg_parts(design: Design, spec: RobotSpec | None = None, *, with_solids: bool = False,
               settings: PrintSettings | None = None) -> dict[str, Part]:
     """The parts this design needs, by name. With solids, mass moments come from this design's CAD."""
-    spec = spec or default_spec()
+    spec = spec or design.robot_spec()
     settings = settings or spec.print_settings
     frames = frame_points(LegLengths.of(design, spec), spec)
     if with_solids:

@@ -20,7 +20,7 @@ import mujoco
 import numpy as np
 
 from geometry.design import Design
-from geometry.spec import RobotSpec, default_spec
+from geometry.spec import RobotSpec
 from mjcf_builder import names
 from mjcf_builder.params import ModelParams, check_payload, model_params
 
@@ -207,7 +207,7 @@ def build(design: Design, *, payload_kg: float = 0.0, spec: RobotSpec | None = N
     if contacts not in CONTACTS:
         raise ValueError(f"contacts = {contacts!r}; allowed: {', '.join(CONTACTS)}")
     collide = contacts == "all"
-    spec = spec or default_spec()
+    spec = spec or design.robot_spec()  # the packaged spec, unless the design's space sets spec fields
     payload_kg = check_payload(payload_kg)
     p = model_params(design.as_vector()[None], spec, payload_kg, weighed_kg=weighed_kg)
     m = mujoco.MjSpec()

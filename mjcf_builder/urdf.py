@@ -226,7 +226,7 @@ def robot_element(design: Design, model, meshes: dict[str, str] | None,
 
     from geometry.kinematics import LegLengths, frame_points
 
-    spec = spec or default_spec()
+    spec = spec or design.robot_spec()
     check_dependent_joints(model)
     frames = frame_points(LegLengths.of(design, spec), spec)
     effort, velocity = float(spec.actuator["peak_torque"]), float(spec.actuator["max_velocity"])
@@ -400,7 +400,8 @@ def _summary(design: Design, model, root: ET.Element, path: Path) -> dict:
     joints = root.findall("joint")
     mimic = [j.get("name") for j in joints if j.find("mimic") is not None]
     return {
-        "design": design.as_dict(), "label": design.label(), "robot_spec_sha256": default_spec().sha256,
+        "design": design.as_dict(), "label": design.label(), "design_space": design.space.record(),
+        "robot_spec_sha256": default_spec().sha256,
         "total_mass_kg": float(model.body_mass.sum()),
         "body_mass_kg": {model.body(b).name: float(model.body_mass[b]) for b in range(1, model.nbody)},
         "links": len(root.findall("link")), "frame_links": len(mimic) // 2, "joints": len(joints),

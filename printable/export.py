@@ -29,7 +29,7 @@ import numpy as np
 from geometry.catalogue import cad_value
 from geometry.design import Design
 from geometry.parts import Part, leg_parts
-from geometry.spec import PrintSettings, RobotSpec, default_spec
+from geometry.spec import PrintSettings, RobotSpec
 from printable.checks import CheckResult, boss_walls, design_checks, fits_bed, mesh_ok
 from printable.orient import PrintPose, SupportNeed, in_print_frame, print_pose, support_need
 from printable.plates import Plate, arrange, check_plate
@@ -254,6 +254,7 @@ def manifest(design: Design, spec: RobotSpec, settings: PrintSettings, printed: 
     return {
         "format": "dogger-print-manifest/3",
         "design": design.as_dict(), "design_label": design.label(),
+        "design_space": design.space.record(),  # name, sha256, file (added without a format change)
         "robot_spec_sha256": spec.sha256,
         "frames": {"stl": "print", "3mf": "print", "step": "joint",
                    "note": "print frame: z = 0 on the bed, centred on the bed; "
@@ -274,7 +275,7 @@ def manifest(design: Design, spec: RobotSpec, settings: PrintSettings, printed: 
 def export_design(design: Design, out: Path, *, formats: tuple[str, ...] = FORMATS, force: bool = False,
                   settings: PrintSettings | None = None, spec: RobotSpec | None = None) -> dict:
     """Write the design's print files, plates and manifest into `out`; returns the manifest."""
-    spec = spec or default_spec()
+    spec = spec or design.robot_spec()
     settings = settings or spec.print_settings
     unknown = sorted(set(formats) - set(FORMATS))
     if unknown or not formats:

@@ -111,6 +111,11 @@ def manifest_text(manifest: dict[str, Any]) -> str:
     return json.dumps(manifest, indent=2, allow_nan=False) + "\n"
 
 
+# What a manifest records of the design space beside its box (geometry.space.DesignSpace.record):
+# bundles written before design spaces existed have the box alone.
+SPACE_RECORD_KEYS = ("name", "sha256", "file")
+
+
 def _numbers(value: Any, n: int) -> bool:
     return (isinstance(value, list) and len(value) == n
             and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value))
@@ -123,9 +128,12 @@ def verify_manifest_fields(root: Path, manifest: dict[str, Any], config: DeployC
     design, space = manifest.get("design"), manifest.get("design_space")
     if not _numbers(design, 5):
         raise BundleError(f"{where}: design must be 5 numbers [λ1, λ2, λ3, ø, o], got {design!r}")
-    if (not isinstance(space, dict) or set(space) != {"low", "high"} or not _numbers(space["low"], 5)
-            or not _numbers(space["high"], 5) or not all(lo < hi for lo, hi in zip(space["low"], space["high"]))):
-        raise BundleError(f"{where}: design_space must be {{'low': 5 numbers, 'high': 5 larger numbers}}")
+    if (not isinstance(space, dict) or not {"low", "high"} <= set(space) <= {"low", "high", *SPACE_RECORD_KEYS}
+            or not _numbers(space["low"], 5)
+            or not _numbers(space["high"], 5) or not all(lo < hi for lo, hi in zip(space["low"], space["high"]))
+            or not all(isinstance(space[k], str) and space[k] for k in SPACE_RECORD_KEYS if k in space)):
+        raise BundleError(f"{where}: design_space must be {{'low': 5 numbers, 'high': 5 larger numbers}} "
+                          f"and optionally the space's {', '.join(SPACE_RECORD_KEYS)} (strings)")
     outside = [i for i, (v, lo, hi) in enumerate(zip(design, space["low"], space["high"])) if not lo <= v <= hi]
     if outside:
         raise BundleError(f"{where}: design {design} lies outside the design space at entries {outside} "

@@ -119,7 +119,9 @@ def check(
         m = b.manifest
         console.print(f"[green]ok[/] {len(m['files'])} files match manifest.json (its own digest too)")
         design = list(cfg.design.vector)
-        console.print(f"[green]ok[/] design {design} inside the design space, the same in manifest.json and "
+        space = m["design_space"]
+        named = f" {space['name']} (sha256 {space['sha256'][:12]})" if "name" in space else ""
+        console.print(f"[green]ok[/] design {design} inside the design space{named}, the same in manifest.json and "
                       f"deploy.toml; {cfg.control.rate_hz:g} Hz, torque limit {cfg.control.torque_limit:g} N·m")
         versions = ", ".join(f"{k} {v}" for k, v in m["versions"].items())
         console.print(f"[green]ok[/] observation {cfg.observation.version} ({cfg.observation.history} steps); "

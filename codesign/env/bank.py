@@ -15,7 +15,9 @@ import dataclasses
 import numpy as np
 
 from codesign.env.config import EnvConfig
-from geometry.design import BOX_HIGH, BOX_LOW, Design, snap_wheel_diameter
+from geometry.design import BOX_HIGH, BOX_LOW, THESIS, Design, snap_wheel_diameter
+from geometry.errors import DesignSpaceError
+from geometry.space import CORE_DEFAULTS, CORE_FIELDS, DesignSpace
 from mjcf_builder.fields import design_fields
 from mjcf_builder.params import TorsoRandomisation, model_params
 
@@ -35,11 +37,38 @@ class DesignBank:
         return len(self.designs)
 
 
-def sample_designs(n: int, rng: np.random.Generator) -> np.ndarray:
-    """Uniform in the box, ø snapped onto {0} ∪ [5, 50] (see Design.from_box)."""
-    d = rng.uniform(BOX_LOW, BOX_HIGH, size=(n, 5))
-    d[:, 3] = snap_wheel_diameter(d[:, 3])
-    return d
+def sample_designs(n: int, rng: np.random.Generator, space: DesignSpace | None = None) -> np.ndarray:
+    """Uniform in the space's sampling box, snapped onto its allowed set (thesis: ø onto {0} ∪ [5, 50],
+    see Design.from_box); rows that break a constraint are drawn again. (n, dimension), space order."""
+    if space is None or space == THESIS:  # the thesis's draws, as before design spaces existed
+        d = rng.uniform(BOX_LOW, BOX_HIGH, size=(n, 5))
+        d[:, 3] = snap_wheel_diameter(d[:, 3])
+        return d
+    d = space.snap(rng.uniform(space.box_low, space.box_high, size=(n, space.dimension)))
+    for _ in range(1000):
+        bad = ~space.feasible(d)
+        if not bad.any():
+            return d
+        d[bad] = space.snap(rng.uniform(space.box_low, space.box_high, size=(int(bad.sum()), space.dimension)))
+    raise DesignSpaceError(f"{space.file}: fewer than one in 1000 uniform draws of the box satisfy its "
+                           "constraints; sample it another way or widen the constraints")
+
+
+def core_vectors(designs: np.ndarray, space: DesignSpace) -> np.ndarray:
+    """Space vectors (B, dimension) as the five thesis quantities (B, 5) the model fields take; a
+    quantity the space does not drive stays at the nominal robot's value. Refused for a space whose
+    parameters drive other spec fields: the batched model fields are built on one robot spec."""
+    if space == THESIS:
+        return designs
+    if not space.core_only:
+        other = [p.name for p in space.parameters if p.core_field is None or len(p.drives) > 1]
+        raise DesignSpaceError(
+            f"{space.file}: parameter(s) {', '.join(other)} drive robot-spec fields beyond the five thesis "
+            "quantities; the env's batched model fields take only those five (build single models instead)")
+    out = np.tile(np.array([CORE_DEFAULTS[f] for f in CORE_FIELDS]), (len(designs), 1))
+    for i, p in enumerate(space.parameters):
+        out[:, CORE_FIELDS.index(p.core_field)] = designs[:, i]
+    return out
 
 
 def torso_randomisation(n: int, config: EnvConfig, rng: np.random.Generator) -> TorsoRandomisation | None:
@@ -53,13 +82,21 @@ def torso_randomisation(n: int, config: EnvConfig, rng: np.random.Generator) -> 
 
 def build_bank(config: EnvConfig, *, seed: int = 0, designs: np.ndarray | None = None,
                randomise_torso: bool | None = None) -> DesignBank:
-    """A bank of `config.design_bank_size` random designs, or exactly `designs` (evaluation)."""
+    """A bank of `config.design_bank_size` random designs of `config.space`, or exactly `designs`
+    (evaluation: `Design`s of that space, or its five-number thesis vectors)."""
     rng = np.random.default_rng(seed)
+    space = config.space
     if designs is None and config.fixed_design:
         d = np.tile(np.asarray(config.fixed_design, dtype=np.float64), (config.design_bank_size, 1))
+        d = core_vectors(d, space)
     elif designs is None:
-        d = sample_designs(config.design_bank_size, rng)
+        d = core_vectors(sample_designs(config.design_bank_size, rng, space), space)
     else:
+        for x in designs:
+            if isinstance(x, Design) and x.space != space:
+                raise DesignSpaceError(
+                    f"design {x.label()} is of design space {x.space.name} ({x.space.file}), but this env draws "
+                    f"from design space {space.name} ({space.file})")
         d = np.array([x.as_vector() if isinstance(x, Design) else x for x in designs], dtype=np.float64)
     use_dr = config.domain_randomisation if randomise_torso is None else randomise_torso
     torso = torso_randomisation(len(d), dataclasses.replace(config, domain_randomisation=use_dr), rng)

@@ -66,7 +66,11 @@ class EnvConfig:
     torso_inertia_scale: tuple[float, float] = (0.5, 2.5)
     torso_com_offset_x: tuple[float, float] = (-0.035, 0.05)  # Tab. V "[0.035, 0.05] m, addition"
     domain_randomisation: bool = True
-    # Designs: a bank of designs drawn uniformly from the box; each reset draws one (see bank.py)
+    # Designs: a bank of designs drawn uniformly from the design space's box; each reset draws one (see
+    # bank.py). The space: a shipped name or a .toml file (geometry/spaces, docs/design_spaces.md); its
+    # sha256, when given (the trainer writes it into the run's config.toml), must match the file's.
+    design_space: str = "thesis"
+    design_space_sha256: str = ""
     design_bank_size: int = 16384
     # A specialised policy (thesis Sec. IV-D2) trains on one design: its five numbers here.
     fixed_design: tuple[float, ...] = ()
@@ -102,14 +106,28 @@ class EnvConfig:
         if unknown:
             raise EnvConfigError(f"env.reward_weights: unknown term(s) {', '.join(unknown)}; "
                                  f"terms: {', '.join(REWARD_WEIGHTS)}")
+        space = self.space  # the space file's refusals, and its sha256 against the recorded one
         if self.fixed_design:
             from geometry.design import Design
 
-            if len(self.fixed_design) != 5:
-                raise EnvConfigError(f"env.fixed_design must be 5 numbers λ1,λ2,λ3,ø,o, got {self.fixed_design!r}")
-            Design.from_vector(self.fixed_design)  # the design box's refusals
+            if len(self.fixed_design) != space.dimension:
+                raise EnvConfigError(f"env.fixed_design must be {space.dimension} numbers {space.vector_text()}, "
+                                     f"got {self.fixed_design!r}")
+            Design.from_vector(self.fixed_design, space)  # the design box's refusals
         if self.torso_mass_scale[0] <= 0 or self.torso_inertia_scale[0] <= 0:
             raise EnvConfigError("env.torso_mass_scale and torso_inertia_scale must be positive")
+
+    @property
+    def space(self):
+        """The design space (geometry.space.DesignSpace) the env draws its designs from."""
+        from geometry.space import load_space
+
+        space = load_space(self.design_space)
+        if self.design_space_sha256 and self.design_space_sha256 != space.sha256:
+            raise EnvConfigError(
+                f"env.design_space = {self.design_space!r} has sha256 {space.sha256[:12]}, but this config was "
+                f"written for {self.design_space_sha256[:12]}: the space file changed since")
+        return space
 
     @classmethod
     def from_dict(cls, table: dict[str, Any] | None) -> "EnvConfig":
@@ -132,6 +150,10 @@ class EnvConfig:
             elif key == "backend":
                 if not isinstance(value, str):
                     raise EnvConfigError(f"env.backend must be a string (jax or warp), got {value!r}")
+                kwargs[key] = value
+            elif key in ("design_space", "design_space_sha256"):
+                if not isinstance(value, str):
+                    raise EnvConfigError(f"env.{key} must be a string, got {value!r}")
                 kwargs[key] = value
             elif isinstance(default, tuple):
                 if not isinstance(value, list) or len(value) != len(default):

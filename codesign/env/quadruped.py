@@ -90,6 +90,8 @@ class QuadrupedEnv:
                  worlds: int | None = None):
         self.config = config or EnvConfig()
         self.backend = self.config.backend
+        # name, sha256 and file of the design space the designs come from (recorded in checkpoints)
+        self.design_space: dict[str, str] = self.config.space.record()
         self.bank = bank or build_bank(self.config, seed=seed)
         self.model = nominal_model(self.config.payload_kg)
         m = self.model

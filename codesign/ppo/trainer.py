@@ -171,6 +171,8 @@ def _save(run: _Run, state: TrainState, iteration: int, history: list[dict[str, 
         "observation_size": env.observation_size, "action_size": env.action_size,
         "network_kind": run.core.networks.kind, "has_env_state": cfg.checkpoint_env_state,
     }
+    if getattr(env, "design_space", None):  # the quadruped env's design space (name, sha256, file)
+        meta["design_space"] = dict(env.design_space)
     return ckpt_lib.save_checkpoint(run.ckpt_dir, state, meta=meta, ppo_config=cfg.to_dict(), history=history,
                                     keep=cfg.keep_checkpoints)
 

@@ -8,6 +8,7 @@ import pytest
 from typer.testing import CliRunner
 
 from geometry import Design, default_spec
+from geometry.space import default_space
 
 trimesh = pytest.importorskip("trimesh")
 pytest.importorskip("cadquery")
@@ -30,6 +31,8 @@ def exported(tmp_path_factory):
 def test_export_round_trip(exported):
     out, manifest, stdout = exported
     assert manifest["robot_spec_sha256"] == default_spec().sha256
+    assert manifest["design_space"] == {"name": "thesis", "sha256": default_space().sha256,
+                                        "file": "geometry/spaces/thesis.toml"}
     assert manifest["design"]["foot_scale"] == 1.28
     names = {p["name"] for p in manifest["parts"]}
     assert names == {"thigh", "shank", "foot", "foot_pad", "parallel_bar", "knee_rod", "knee_crank",

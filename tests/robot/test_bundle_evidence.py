@@ -55,6 +55,8 @@ def test_a_flipped_byte_in_any_file_of_the_bundle_is_refused(make_bundle):
     (lambda m: m["observation"].update(history=10), "observation .* differs from deploy.toml"),
     (lambda m: m["versions"].pop("onnxruntime"), "versions must map exactly"),
     (lambda m: m.pop("design_space"), "design_space must be"),
+    (lambda m: m["design_space"].update(sha256=7), "design_space must be .* name, sha256, file"),
+    (lambda m: m["design_space"].update(colour="red"), "design_space must be"),
 ])
 def test_the_manifest_fields_are_checked_even_with_a_valid_digest(make_bundle, edit, message):
     root = make_bundle()
@@ -127,7 +129,17 @@ def test_check_prints_the_contract_and_the_design_space(make_bundle):
     result = runner.invoke(app, ["robot", "check", str(make_bundle())], env={"COLUMNS": "200"})
     assert result.exit_code == 0, result.output
     assert "contract dogger-policy-1" in result.output and "newest first" in result.output
-    assert "inside the design space" in result.output
+    assert "inside the design space thesis (sha256 162a8eb410ac)" in result.output
+
+
+def test_the_manifest_records_the_design_space(make_bundle):
+    from geometry.space import default_space
+
+    space = json.loads((make_bundle() / rb.MANIFEST_FILE).read_text())["design_space"]
+    assert space == {"low": [0.7, 0.7, 0.7, 0.0, 0.0], "high": [1.3, 1.3, 1.3, 50.0, 10.0],
+                     **default_space().record()}
+    assert space["name"] == "thesis" and space["file"] == "geometry/spaces/thesis.toml"
+    assert space["sha256"] == default_space().sha256
 
 
 def test_numpy_and_onnx_still_agree_after_the_metadata(make_bundle, kit):
