@@ -38,10 +38,14 @@ def eval_env(designs: list[Design], config: EnvConfig | None = None) -> Quadrupe
 
 def evaluate_policy(policy: Path, designs: list[Design], *, speed: float = 0.5, seconds: float = 20.0,
                     seed: int = 0, backend: str = "jax") -> list[dict]:
+    from codesign.bundle import check_policy_designs, training_env
     from codesign.ppo.export import load_policy
 
+    check_policy_designs(policy, designs)  # designs of another space than the policy's: refused, one line
+    trained = training_env(policy)
     fn = load_policy(checkpoint_file(policy))
-    env = eval_env(designs, EnvConfig(backend=backend))
+    env = eval_env(designs, EnvConfig(backend=backend, design_space=trained.design_space,
+                                      design_space_sha256=trained.design_space_sha256))
     steps = int(round(seconds / env.dt))
     commands = np.tile([speed, 0.0, 0.0], (steps, 1))
     ep = run_episode(env, fn, commands, seed=seed)

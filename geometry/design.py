@@ -250,9 +250,10 @@ class Design:
     def parse(cls, text: str, space: DesignSpace | str | None = None) -> "Design":
         """A named design, `"λ1,λ2,λ3,ø,o"` (the space's values in its order), `name=value` pairs
         (`"thigh_scale=0.9,wheel_diameter_mm=20"`: the others at their nominal; a first pair
-        `space=NAME_OR_FILE` picks the space), or the path of a TOML file with a [design] table."""
+        `space=NAME_OR_FILE` picks the space), or the path of a TOML file with a [design] table.
+        `space` is the space of names, vectors and pairs; a file or `space=` pair that names another
+        gives a design of that one (a stage that needs one space compares `design.space`)."""
         text = text.strip()
-        space_given = space is not None
         space = load_space(space)
         names = ", ".join(space.named)
         if not text:
@@ -260,13 +261,9 @@ class Design:
         if text.lower().replace("*", "star") in space.named:
             return cls.named(text, space)
         if text.endswith(".toml"):
-            design = cls.from_toml_file(Path(text))
-            if space_given and design.space != space:
-                raise DesignSpaceError(f"{text}: a design of design space {design.space.name} "
-                                       f"({design.space.file}), not of {space.name} ({space.file})")
-            return design
+            return cls.from_toml_file(Path(text))
         if "=" in text:
-            return cls._from_pairs(text, space, space_given)
+            return cls._from_pairs(text, space)
         parts = [p.strip() for p in text.split(",")]
         if len(parts) == 1:
             raise DesignError(
@@ -281,14 +278,10 @@ class Design:
         return cls.from_vector(values, space)
 
     @classmethod
-    def _from_pairs(cls, text: str, space: DesignSpace, space_given: bool) -> "Design":
+    def _from_pairs(cls, text: str, space: DesignSpace) -> "Design":
         pairs = [p.strip() for p in text.split(",")]
         if pairs and pairs[0].replace(" ", "").startswith("space="):
-            chosen = load_space(pairs[0].split("=", 1)[1].strip())
-            if space_given and chosen != space:
-                raise DesignSpaceError(f"{text!r} names design space {chosen.name} ({chosen.file}), "
-                                       f"not {space.name} ({space.file})")
-            space, pairs = chosen, pairs[1:]
+            space, pairs = load_space(pairs[0].split("=", 1)[1].strip()), pairs[1:]
         given: dict[str, float] = {}
         for pair in pairs:
             key, sep, value = (x.strip() for x in pair.partition("="))

@@ -28,6 +28,7 @@ _COMMAND_MODULES = (
     "codesign.cli.robot_cmds",
     "codesign.cli.study_cmds",
     "codesign.cli.view_cmds",
+    "codesign.cli.space_cmds",
 )
 
 

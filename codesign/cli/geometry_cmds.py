@@ -11,7 +11,9 @@ from rich.table import Table
 
 from codesign.cli._common import console, refusals
 
-DESIGN_HELP = "a name (d1n, d2n, d1star, d2star), five numbers λ1,λ2,λ3,ø,o, or a .toml file"
+DESIGN_HELP = ("a name (d1n, d2n, d1star, d2star), five numbers λ1,λ2,λ3,ø,o, name=value pairs "
+               "(thigh_scale=0.9,wheel_diameter_mm=20: the others at their nominal; a first pair space=FILE "
+               "picks a design space), or a .toml file")
 
 
 def export(

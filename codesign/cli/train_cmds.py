@@ -57,7 +57,8 @@ def train(
 
 def evaluate(
     policy: Path = typer.Option(..., "--policy", help="A run folder or checkpoint file."),
-    designs: str = typer.Option("d1n,d2n,d1star,d2star", "--designs", help="Names or λ1,λ2,λ3,ø,o;..."),
+    designs: str = typer.Option("d1n,d2n,d1star,d2star", "--designs",
+                                help="Names, or designs (λ1,λ2,λ3,ø,o or name=value pairs) separated by ';'."),
     speed: float = typer.Option(0.5, "--speed", help="Forward command, m/s."),
     seconds: float = typer.Option(20.0, "--seconds", help="Episode length, s."),
     seed: int = typer.Option(0, "--seed"),
@@ -67,9 +68,11 @@ def evaluate(
     with refusals():
         import numpy as np
 
+        from codesign.bundle import check_policy_designs, policy_space
         from geometry import parse_designs
 
-        ds = parse_designs(designs)
+        ds = parse_designs(designs, policy_space(policy))
+        check_policy_designs(policy, ds)
         if not 0 < seconds <= 600:
             raise ValueError(f"--seconds = {seconds} is out of range; allowed: 0 to 600")
         require_backend(backend)
@@ -107,20 +110,21 @@ def bundle(
     with refusals():
         import tempfile
 
-        from codesign.bundle import deploy_params_from_spec, training_env, write_bundle
+        from codesign.bundle import check_policy_designs, deploy_params_from_spec, training_env, write_bundle
         from codesign.evaluation import checkpoint_file
         from codesign.ppo.export import policy_arrays
         from geometry import Design
         from mjcf_builder.writer import write_model_dir
 
         d = Design.parse(design)
+        check_policy_designs(policy, [d])  # a design of another design space than the policy's: refused
         if out.exists() and not force:
             raise FileExistsError(f"{out} exists; pass --force to replace it")
         arrays = policy_arrays(checkpoint_file(policy))
         with tempfile.TemporaryDirectory() as tmp:
             model = write_model_dir(d, Path(tmp) / "mjcf", meshes=meshes, weighed=weighed)
             write_bundle(arrays, d.as_vector(), deploy_params_from_spec(d, env=training_env(policy)), Path(tmp) / "mjcf", out, overwrite=force,
-                         manifest_extra={"weighed": model["weighed"]})
+                         manifest_extra={"weighed": model["weighed"]}, space=d.space)
     console.print(f"bundle for {d.label()} → {out} (policy.onnx, deploy.toml, model/, manifest.json)")
     console.print(f"try it on emulated motors: dogger robot sim {out} --schedule task1")
 
