@@ -19,12 +19,14 @@ def best_design(storage: str) -> tuple[str, Design]:
     import optuna
 
     from codesign.selection.space import design_of
+    from geometry.space import space_from_record
 
     names = optuna.get_all_study_names(storage)
     if len(names) != 1:
         raise ValueError(f"{storage} holds {len(names)} studies; give one with exactly one study")
     study = optuna.load_study(study_name=names[0], storage=storage)
-    return f"best (trial {study.best_trial.number})", design_of(study.best_trial.params)
+    space = space_from_record(study.user_attrs.get("design_space"))  # the thesis's for older studies
+    return f"best (trial {study.best_trial.number})", design_of(study.best_trial.params, space)
 
 
 def evaluate_designs(policy: Path, task: Task, designs: dict[str, Design], *, seed: int = 0):

@@ -305,6 +305,24 @@ class DesignSpace:
                 v[..., i] = p.snap(v[..., i])
         return v
 
+    def core_vectors(self, vectors) -> np.ndarray:
+        """Space vectors (B, dimension) as the five thesis quantities (B, 5) [λ1, λ2, λ3, ø, o] that the
+        batched model fields and the evaluators take; a quantity the space does not drive stays at the
+        nominal robot's value. The thesis's vectors are returned as they are. Refused for a space whose
+        parameters drive other spec fields: batched model fields are built on one robot spec."""
+        v = np.asarray(vectors, dtype=np.float64)
+        if self.is_default:
+            return v
+        if not self.core_only:
+            other = [p.name for p in self.parameters if p.core_field is None or len(p.drives) > 1]
+            raise DesignSpaceError(
+                f"{self.file}: parameter(s) {', '.join(other)} drive robot-spec fields beyond the five thesis "
+                "quantities; batched model fields and evaluators take only those five (build single models)")
+        out = np.tile(np.array([CORE_DEFAULTS[f] for f in CORE_FIELDS]), (len(v), 1))
+        for i, p in enumerate(self.parameters):
+            out[:, CORE_FIELDS.index(p.core_field)] = v[:, i]
+        return out
+
     def feasible(self, vectors) -> np.ndarray:
         """Boolean mask: which space vectors (..., dimension) satisfy every constraint."""
         v = np.asarray(vectors, dtype=np.float64)

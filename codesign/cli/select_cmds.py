@@ -91,10 +91,13 @@ def select_command(
         loaded = load_task(task)
         from codesign.selection import BatchPlan, SamplerConfig, make_evaluator, open_storage, workers
 
+        design_space = None  # the analytic objectives are over the thesis's space
         if Path(policy).is_dir():  # a trained run: the MJX evaluator (imports JAX/MJX only then)
+            from codesign.bundle import policy_space
             from codesign.cli._common import require_backend
             from codesign.selection.mjx_evaluator import install
 
+            design_space = policy_space(policy)  # TPE searches the space the policy was trained on
             require_backend(backend)
             install(backend)
         elif backend != "jax":
@@ -105,7 +108,8 @@ def select_command(
         handle = open_storage(storage, stale_callback=workers.retry_callback(1))
         plan = BatchPlan(batch_size=batch, startup_batch=startup_batch)
         sampler = SamplerConfig(n_startup_trials=startup_trials)
-        result = _run(evaluator, loaded, handle, trials, plan, sampler, seed, study_name, policy, quiet)
+        result = _run(evaluator, loaded, handle, trials, plan, sampler, seed, study_name, policy, quiet,
+                      design_space)
     _report(result)
 
 
@@ -120,6 +124,7 @@ def _run(
     study_name: str | None,
     policy: str,
     quiet: bool,
+    design_space=None,
 ) -> SelectionResult:
     """Run `select` under a rich progress bar on stderr (started once the study is checked)."""
     import optuna
@@ -136,6 +141,7 @@ def _run(
         plan=plan,
         sampler=sampler,
         policy=policy,
+        design_space=design_space,
     )
     if quiet:
         return select(evaluator, task, **kwargs)

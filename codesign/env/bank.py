@@ -17,7 +17,7 @@ import numpy as np
 from codesign.env.config import EnvConfig
 from geometry.design import BOX_HIGH, BOX_LOW, THESIS, Design, snap_wheel_diameter
 from geometry.errors import DesignSpaceError
-from geometry.space import CORE_DEFAULTS, CORE_FIELDS, DesignSpace
+from geometry.space import DesignSpace
 from mjcf_builder.fields import design_fields
 from mjcf_builder.params import TorsoRandomisation, model_params
 
@@ -55,20 +55,8 @@ def sample_designs(n: int, rng: np.random.Generator, space: DesignSpace | None =
 
 
 def core_vectors(designs: np.ndarray, space: DesignSpace) -> np.ndarray:
-    """Space vectors (B, dimension) as the five thesis quantities (B, 5) the model fields take; a
-    quantity the space does not drive stays at the nominal robot's value. Refused for a space whose
-    parameters drive other spec fields: the batched model fields are built on one robot spec."""
-    if space == THESIS:
-        return designs
-    if not space.core_only:
-        other = [p.name for p in space.parameters if p.core_field is None or len(p.drives) > 1]
-        raise DesignSpaceError(
-            f"{space.file}: parameter(s) {', '.join(other)} drive robot-spec fields beyond the five thesis "
-            "quantities; the env's batched model fields take only those five (build single models instead)")
-    out = np.tile(np.array([CORE_DEFAULTS[f] for f in CORE_FIELDS]), (len(designs), 1))
-    for i, p in enumerate(space.parameters):
-        out[:, CORE_FIELDS.index(p.core_field)] = designs[:, i]
-    return out
+    """Space vectors (B, dimension) as the five thesis quantities (B, 5) (`DesignSpace.core_vectors`)."""
+    return space.core_vectors(designs)
 
 
 def torso_randomisation(n: int, config: EnvConfig, rng: np.random.Generator) -> TorsoRandomisation | None:

@@ -24,7 +24,7 @@ from codesign.metrics import DEFAULT_POWER_MODEL, JOULES_PER_WH
 from codesign.selection.errors import EvaluatorError
 from codesign.selection.evaluator import BatchEvaluator, EvalResult
 from codesign.task import Task
-from geometry.design import BOX_HIGH, BOX_LOW, NAMED
+from geometry.design import NAMED, THESIS
 
 OPTIMA: dict[str, np.ndarray] = {
     "bowl": np.array(NAMED["d1star"], dtype=np.float64),
@@ -46,7 +46,8 @@ NAMES = tuple(OPTIMA)
 
 
 def _unit(x: np.ndarray) -> np.ndarray:
-    return (x - BOX_LOW) / (BOX_HIGH - BOX_LOW)
+    """Thesis vectors (what every evaluator takes) over the thesis space's sampling box."""
+    return THESIS.normalise(x)
 
 
 def analytic_cot(name: str, designs: np.ndarray, seed: int) -> np.ndarray:

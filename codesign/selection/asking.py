@@ -14,7 +14,8 @@ study and about one write per design:
   3. write the first proposal into the reserved trial and create the others, parameters and
      worker tag included, in one storage call each.
 Enqueued (WAITING) trials, i.e. retries of a dead worker's designs, are popped first with the
-ordinary `study.ask`, which keeps their parameters.
+ordinary `study.ask`, which keeps their parameters. Every function takes the study's design space
+(`design_space`, default: the thesis's), whose parameters are the trials' distributions.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from optuna.trial import FrozenTrial, TrialState
 from codesign.selection import space
 from codesign.selection.sampler import SamplerConfig, TrialSeededTPE
 from codesign.selection.workers import WorkerIdentity
+from geometry.space import DesignSpace
 
 
 @dataclasses.dataclass
@@ -41,7 +43,8 @@ class Asked:
     number: int = -1
 
 
-def pop_waiting(study: optuna.Study, n: int, me: WorkerIdentity, out: list[Asked]) -> None:
+def pop_waiting(study: optuna.Study, n: int, me: WorkerIdentity, out: list[Asked],
+                design_space: DesignSpace | None = None) -> None:
     """Ask up to n enqueued trials the ordinary way (their params are fixed by the enqueue).
 
     The trials are appended to `out` as they are created, so a caller can fail them on an error.
@@ -50,13 +53,13 @@ def pop_waiting(study: optuna.Study, n: int, me: WorkerIdentity, out: list[Asked
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="Heartbeat of storage is supposed")
         for _ in range(min(n, waiting)):
-            trial = study.ask(fixed_distributions=space.distributions())
+            trial = study.ask(fixed_distributions=space.distributions(design_space))
             trial.set_user_attr("worker", me.as_attr())
             out.append(Asked(trial._trial_id, dict(trial.params), trial.number))
 
 
-def _running(me: WorkerIdentity, params: dict[str, float]) -> FrozenTrial:
-    dists = space.distributions() if params else {}
+def _running(me: WorkerIdentity, params: dict[str, float], design_space: DesignSpace | None = None) -> FrozenTrial:
+    dists = space.distributions(design_space) if params else {}
     return FrozenTrial(
         number=-1,
         state=TrialState.RUNNING,
@@ -90,7 +93,8 @@ def _copy(trial: FrozenTrial) -> FrozenTrial:
 
 
 def propose(
-    study: optuna.Study, n: int, config: SamplerConfig, seed: int, anchor: int
+    study: optuna.Study, n: int, config: SamplerConfig, seed: int, anchor: int,
+    design_space: DesignSpace | None = None,
 ) -> list[dict[str, float]]:
     """n TPE proposals given the study's history, keyed by the batch's anchor trial number."""
     history = [
@@ -101,7 +105,7 @@ def propose(
     sampler = TrialSeededTPE(config, seed)
     shadow = optuna.create_study(storage=InMemoryStorage(), sampler=sampler, direction="minimize")
     shadow.add_trials(history)
-    dists = space.distributions()
+    dists = space.distributions(design_space)
     proposals = []
     for i in range(n):
         sampler.aliases[len(history) + i] = (anchor,) if i == 0 else (anchor, i)
@@ -110,7 +114,8 @@ def propose(
 
 
 def ask_fresh(
-    study: optuna.Study, n: int, me: WorkerIdentity, config: SamplerConfig, seed: int, out: list[Asked]
+    study: optuna.Study, n: int, me: WorkerIdentity, config: SamplerConfig, seed: int, out: list[Asked],
+    design_space: DesignSpace | None = None,
 ) -> None:
     """n new RUNNING trials of this worker with TPE's parameters (see the module docstring).
 
@@ -120,11 +125,11 @@ def ask_fresh(
     anchor_id = storage.create_new_trial(study._study_id, template_trial=_running(me, {}))
     anchor = Asked(anchor_id, number=storage.get_trial_number_from_id(anchor_id))
     out.append(anchor)
-    proposals = propose(study, n, config, seed, anchor.number)
-    dists = space.distributions()
+    proposals = propose(study, n, config, seed, anchor.number, design_space)
+    dists = space.distributions(design_space)
     for name, dist in dists.items():
         storage.set_trial_param(anchor_id, name, dist.to_internal_repr(proposals[0][name]), dist)
     anchor.params = proposals[0]
     for params in proposals[1:]:
-        trial_id = storage.create_new_trial(study._study_id, template_trial=_running(me, params))
+        trial_id = storage.create_new_trial(study._study_id, template_trial=_running(me, params, design_space))
         out.append(Asked(trial_id, params))

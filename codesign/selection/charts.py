@@ -19,7 +19,7 @@ import numpy as np
 
 from codesign.selection.errors import ReportError
 from codesign.selection.reports import ComparisonTable
-from geometry.design import BOX_HIGH, BOX_LOW, FIELDS, SYMBOLS, Design
+from geometry.design import THESIS, Design
 
 DESIGN_COLOURS: dict[str, str] = {
     "d1n": "#7b3294",  # purple
@@ -119,8 +119,17 @@ def bar_chart_png(
 
 
 def normalised(design: Design) -> np.ndarray:
-    """The design's parameters mapped to [0, 1] over the sampling box."""
-    return (design.as_vector() - BOX_LOW) / (BOX_HIGH - BOX_LOW)
+    """The design's parameters mapped to [0, 1] over its design space's sampling box."""
+    return design.space.normalise(design.space_vector())
+
+
+def space_of(designs: Mapping[str, Design]):
+    """The one design space of `designs` (a chart or table shows one space's parameters)."""
+    spaces = {d.space for d in designs.values() if isinstance(d, Design)}
+    if len(spaces) > 1:
+        raise ReportError(f"designs of {len(spaces)} design spaces ({', '.join(sorted(s.name for s in spaces))}) "
+                          "cannot share one chart")
+    return spaces.pop() if spaces else THESIS
 
 
 def radar_chart_png(designs: Mapping[str, Design], path: str | Path, *, title: str = "", dpi: int = 150) -> Path:
@@ -137,7 +146,8 @@ def radar_chart_png(designs: Mapping[str, Design], path: str | Path, *, title: s
     if not designs:
         raise ReportError("radar_chart_png needs at least one design")
     plt = _pyplot()
-    angles = np.linspace(0.0, 2.0 * np.pi, len(FIELDS), endpoint=False)
+    s = space_of(designs)
+    angles = np.linspace(0.0, 2.0 * np.pi, s.dimension, endpoint=False)
     closed = np.append(angles, angles[0])
     fig, ax = plt.subplots(figsize=(4.2, 4.2), subplot_kw={"projection": "polar"})
     colours = design_colours(list(designs))
@@ -149,7 +159,7 @@ def radar_chart_png(designs: Mapping[str, Design], path: str | Path, *, title: s
         width = max(1.2, 3.4 - 0.6 * k)  # earlier designs drawn wider, so coinciding edges stay visible
         ax.plot(closed, values, color=colour, linewidth=width, label=name)
         ax.fill(closed, values, color=colour, alpha=0.12)
-    labels = [f"{SYMBOLS[f]}\n[{lo:g}, {hi:g}]" for f, lo, hi in zip(FIELDS, BOX_LOW, BOX_HIGH, strict=False)]
+    labels = [f"{p.symbol}\n[{lo:g}, {hi:g}]" for p, lo, hi in zip(s.parameters, s.box_low, s.box_high, strict=True)]
     ax.set_xticks(angles, labels, fontsize=8)
     ax.set_ylim(0.0, 1.0)
     ax.set_yticks([0.25, 0.5, 0.75, 1.0], ["", "", "", ""])

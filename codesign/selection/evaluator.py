@@ -21,6 +21,15 @@ import numpy as np
 from codesign.selection.errors import EvaluatorError
 
 
+# The flag and failure reason of a design that breaks a constraint of its design space: not evaluated,
+# it scores the penalty (the loop, `codesign.selection.loop._evaluate`).
+INFEASIBLE = "infeasible"
+
+
+def infeasible_result() -> EvalResult:
+    return EvalResult(cot=math.nan, cot_mech=math.nan, distance=0.0, energy_wh=math.nan, flags=(INFEASIBLE,))
+
+
 @dataclasses.dataclass(frozen=True)
 class EvalResult:
     """One design's episode.
@@ -51,6 +60,8 @@ class EvalResult:
         return self.fell or self.nan or not math.isfinite(self.cot)
 
     def failure_reason(self) -> str:
+        if INFEASIBLE in self.flags:
+            return INFEASIBLE
         if self.nan:
             return "nan"
         if self.fell:

@@ -25,11 +25,13 @@ from optuna.trial import FrozenTrial, TrialState
 
 from codesign.selection import asking, space, workers
 from codesign.selection.errors import SelectionError, StudyMismatchError
-from codesign.selection.evaluator import BatchEvaluator, EvalResult, check_results, objective_value
+from codesign.selection.evaluator import (INFEASIBLE, BatchEvaluator, EvalResult, check_results, infeasible_result,
+                                         objective_value)
 from codesign.selection.sampler import SamplerConfig, TrialSeededTPE
 from codesign.selection.storage import StorageHandle, open_storage
 from codesign.task import Task
 from geometry.design import Design
+from geometry.space import DesignSpace, load_space
 
 log = logging.getLogger(__name__)
 
@@ -156,7 +158,8 @@ def trial_attrs(result: EvalResult, reason: str) -> dict[str, object]:
     return attrs
 
 
-def _study_attrs(task: Task, seed: int, policy: str, sampler: SamplerConfig) -> dict[str, object]:
+def _study_attrs(task: Task, seed: int, policy: str, sampler: SamplerConfig,
+                 design_space: DesignSpace) -> dict[str, object]:
     return {
         "task": task.name,
         "task_digest": task.digest(),
@@ -164,6 +167,7 @@ def _study_attrs(task: Task, seed: int, policy: str, sampler: SamplerConfig) -> 
         "policy": policy,
         "penalty": task.penalty,
         "sampler": sampler.as_attrs(),
+        "design_space": design_space.record(),
     }
 
 
@@ -184,6 +188,13 @@ def _open_study(
             warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
             study.set_metric_names([OBJECTIVE_NAME])
     stored = study.user_attrs
+    stored_space = stored.get("design_space")
+    if stored_space is not None and stored_space.get("sha256") != attrs["design_space"]["sha256"]:
+        raise StudyMismatchError(
+            f"study {name!r} in {handle.url} was started over design space {stored_space.get('name')} "
+            f"(sha256 {str(stored_space.get('sha256'))[:12]}), not {attrs['design_space']['name']} "
+            f"(sha256 {attrs['design_space']['sha256'][:12]}); give another --study-name to start a new study"
+        )
     for key in ("task", "task_digest", "seed", "policy"):
         if key in stored and stored[key] != attrs[key]:
             raise StudyMismatchError(
@@ -219,14 +230,15 @@ def default_study_name(task: Task, policy: str, seed: int) -> str:
 
 
 def _ask_batch(
-    study: optuna.Study, n: int, me: workers.WorkerIdentity, budget: int, config: SamplerConfig, seed: int
+    study: optuna.Study, n: int, me: workers.WorkerIdentity, budget: int, config: SamplerConfig, seed: int,
+    design_space: DesignSpace | None = None,
 ) -> list[asking.Asked]:
     """Ask n designs (retries first), keeping only the trials within the budget."""
     asked: list[asking.Asked] = []
     try:
-        asking.pop_waiting(study, n, me, asked)
+        asking.pop_waiting(study, n, me, asked, design_space)
         if len(asked) < n:
-            asking.ask_fresh(study, n - len(asked), me, config, seed, asked)
+            asking.ask_fresh(study, n - len(asked), me, config, seed, asked, design_space)
         return _drop_over_budget(study, asked, budget)
     except BaseException as exc:
         _fail(study, asked, "error", f"while asking: {type(exc).__name__}: {exc}"[:500])
@@ -259,7 +271,8 @@ def _drop_over_budget(study: optuna.Study, asked: list[asking.Asked], budget: in
 
 
 def _tell_batch(
-    study: optuna.Study, asked: list[asking.Asked], results: list[EvalResult], penalty: float, budget: int
+    study: optuna.Study, asked: list[asking.Asked], results: list[EvalResult], penalty: float, budget: int,
+    design_space: DesignSpace | None = None,
 ) -> int:
     """Tell the batch's values (penalty for failed designs); returns the trials completed."""
     kept = {a.trial_id for a in _drop_over_budget(study, asked, budget)}
@@ -269,7 +282,8 @@ def _tell_batch(
         if a.trial_id not in kept:
             continue
         value, reason = objective_value(result, penalty)
-        attrs = {**result.as_attrs(), "design": space.snapped_vector(a.params).tolist(), "failed": reason}
+        attrs = {**result.as_attrs(), "design": space.snapped_vector(a.params, design_space).tolist(),
+                 "failed": reason}
         try:
             storage.set_trial_user_attr(a.trial_id, "eval", attrs)
             storage.set_trial_user_attr(a.trial_id, "failed", reason or False)
@@ -288,15 +302,28 @@ def _tell_batch(
     return told
 
 
-def _evaluate(evaluator: BatchEvaluator, asked: list[asking.Asked], seed: int) -> list[EvalResult]:
-    designs = np.array([space.snapped_vector(a.params) for a in asked], dtype=np.float64)
-    return check_results(evaluator(designs, seed), len(asked))
+def _evaluate(evaluator: BatchEvaluator, asked: list[asking.Asked], seed: int,
+              design_space: DesignSpace | None = None) -> list[EvalResult]:
+    if design_space is None or design_space.is_default:
+        designs = np.array([space.snapped_vector(a.params) for a in asked], dtype=np.float64)
+        return check_results(evaluator(designs, seed), len(asked))
+    # TPE does not know the space's constraints: a design that breaks one is not evaluated and scores
+    # the penalty (reason "infeasible"); the evaluators take the five thesis quantities
+    points = np.array([space.snapped_vector(a.params, design_space) for a in asked], dtype=np.float64)
+    ok = design_space.feasible(points.reshape(len(asked), design_space.dimension))
+    results: list[EvalResult] = [infeasible_result()] * len(asked)
+    if ok.any():
+        got = check_results(evaluator(design_space.core_vectors(points[ok]), seed), int(ok.sum()))
+        for i, r in zip(np.flatnonzero(ok), got, strict=True):
+            results[i] = r
+    return results
 
 
 def _best(study: optuna.Study) -> tuple[FrozenTrial | None, int]:
     complete = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
     failed = sum(1 for t in complete if t.user_attrs.get("failed"))
-    best = min(complete, key=lambda t: (t.value, t.number)) if complete else None
+    buildable = [t for t in complete if t.user_attrs.get("failed") != INFEASIBLE]  # a design that exists
+    best = min(buildable, key=lambda t: (t.value, t.number)) if buildable else None
     return best, failed
 
 
@@ -317,6 +344,7 @@ def select(
     poll_s: float = 1.0,
     progress: Callable[[Progress], None] | None = None,
     stop_after_s: float | None = None,
+    design_space: DesignSpace | str | None = None,
 ) -> SelectionResult:
     """Run (or continue) a TPE design-selection study until it holds `budget` COMPLETE trials.
 
@@ -340,6 +368,8 @@ def select(
       progress: called once the study is open, then after every round.
       stop_after_s: return after the first round that ends this many seconds or more after the
         call began (at least one round runs); the next call continues the study.
+      design_space: the space TPE searches (a `geometry.space.DesignSpace`, a shipped name or a file;
+        default: the thesis's); recorded with the study and checked on resume.
 
     Returns:
       The study's best design so far (`SelectionResult`).
@@ -356,6 +386,7 @@ def select(
         raise SelectionError(f"max_retries = {max_retries!r} is out of range; allowed: an integer >= 0")
     plan = plan or BatchPlan.thesis()
     sampler = sampler or SamplerConfig()
+    design_space = load_space(design_space)
     handle = (
         storage
         if isinstance(storage, StorageHandle)
@@ -366,7 +397,7 @@ def select(
     )
     name = study_name or default_study_name(task, policy, seed)
     draws = sampler_seed(seed, task.name)
-    study = _open_study(handle, name, draws, sampler, _study_attrs(task, seed, policy, sampler))
+    study = _open_study(handle, name, draws, sampler, _study_attrs(task, seed, policy, sampler, design_space))
     me = workers.WorkerIdentity.current()
     if hasattr(evaluator, "reserve"):  # e.g. the MJX evaluator pads smaller rounds to one compiled size
         evaluator.reserve(plan.largest_round(budget, sampler.n_startup_trials))
@@ -390,11 +421,11 @@ def select(
                 break
             time.sleep(poll_s)
             continue
-        session += _round(study, handle, evaluator, task, n, me, budget, sampler, seed, draws)
+        session += _round(study, handle, evaluator, task, n, me, budget, sampler, seed, draws, design_space)
         _emit(progress, study, budget, start, session)
         if stop_after_s is not None and time.monotonic() - start >= stop_after_s:
             break
-    return _result(study, handle, name, session, time.monotonic() - start)
+    return _result(study, handle, name, session, time.monotonic() - start, design_space)
 
 
 def _round(
@@ -408,18 +439,19 @@ def _round(
     sampler: SamplerConfig,
     seed: int,
     draws: int,
+    design_space: DesignSpace | None = None,
 ) -> int:
     """Ask (TPE seeded by `draws`), evaluate (under `seed`) and tell one batch; returns the trials completed."""
-    asked = _ask_batch(study, n, me, budget, sampler, draws)
+    asked = _ask_batch(study, n, me, budget, sampler, draws, design_space)
     if not asked:
         return 0
     try:
         with handle.heartbeat([a.trial_id for a in asked]):
-            results = _evaluate(evaluator, asked, seed)
+            results = _evaluate(evaluator, asked, seed, design_space)
     except BaseException as exc:
         _fail(study, asked, "error", f"{type(exc).__name__}: {exc}"[:500])
         raise
-    return _tell_batch(study, asked, results, task.penalty, budget)
+    return _tell_batch(study, asked, results, task.penalty, budget, design_space)
 
 
 def _emit(
@@ -442,9 +474,13 @@ def _emit(
 
 
 def _result(
-    study: optuna.Study, handle: StorageHandle, name: str, session: int, elapsed: float
+    study: optuna.Study, handle: StorageHandle, name: str, session: int, elapsed: float,
+    design_space: DesignSpace | None = None,
 ) -> SelectionResult:
     best, failed = _best(study)
+    if best is None and workers.counts(study).complete:
+        raise SelectionError(f"study {name!r} in {handle.url}: every complete trial broke a constraint of design "
+                             f"space {design_space.name if design_space else 'thesis'}; no design to select")
     if best is None:
         raise SelectionError(
             f"study {name!r} in {handle.url} has no complete trial (other workers still running?)"
@@ -456,7 +492,7 @@ def _result(
         n_complete=complete,
         best_trial=best.number,
         best_value=float(best.value),
-        best_design=space.design_of(best.params),
+        best_design=space.design_of(best.params, design_space),
         best_params={k: float(v) for k, v in best.params.items()},
         best_is_penalty=bool(best.user_attrs.get("failed")),
         n_failed_designs=failed,

@@ -1,10 +1,12 @@
-"""The search space of the selection study: the design box of `geometry.design`.
+"""The search space of the selection study: the sampling box of a design space (`geometry.space`).
 
-λ1..λ3 are uniform in [0.70, 1.30] and o in [0, 10] mm. ø is sampled uniformly in [0, 50] mm, the
-range the policy was trained on (Tab. V), and snapped with `snap_wheel_diameter` onto the printable
-set {0} ∪ [5, 50] before evaluation: below 2.5 mm it means "no spring", from 2.5 to 5 mm the
-smallest wheel. The Optuna parameter `wheel_diameter_mm` holds the raw draw (what TPE models); the
-trial's `design` user attribute holds the snapped vector that was evaluated.
+For the thesis's space (the default): λ1..λ3 are uniform in [0.70, 1.30] and o in [0, 10] mm. ø is
+sampled uniformly in [0, 50] mm, the range the policy was trained on (Tab. V), and snapped with
+`snap_wheel_diameter` onto the printable set {0} ∪ [5, 50] before evaluation: below 2.5 mm it means
+"no spring", from 2.5 to 5 mm the smallest wheel. The Optuna parameter `wheel_diameter_mm` holds the
+raw draw (what TPE models); the trial's `design` user attribute holds the snapped vector that was
+evaluated. Another space: one parameter per space parameter over its sampling box (off value to
+high), with the space's resolution as Optuna's step, snapped the same way (`DesignSpace.snap`).
 """
 
 from __future__ import annotations
@@ -14,36 +16,42 @@ from collections.abc import Mapping
 import numpy as np
 from optuna.distributions import FloatDistribution
 
-from geometry.design import BOX_HIGH, BOX_LOW, FIELDS, Design, snap_wheel_diameter
+from geometry.design import FIELDS, Design
+from geometry.space import DesignSpace, load_space
 
-WHEEL_INDEX = FIELDS.index("wheel_diameter_mm")
-
-
-def distributions() -> dict[str, FloatDistribution]:
-    """One uniform distribution per design field, over the sampling box."""
-    return {
-        f: FloatDistribution(float(lo), float(hi))
-        for f, lo, hi in zip(FIELDS, BOX_LOW, BOX_HIGH, strict=False)
-    }
+WHEEL_INDEX = FIELDS.index("wheel_diameter_mm")  # in the thesis's vector
 
 
-def raw_vector(params: Mapping[str, float]) -> np.ndarray:
-    """The sampled point [λ1, λ2, λ3, ø_raw, o] of a trial's params."""
-    return np.array([float(params[f]) for f in FIELDS], dtype=np.float64)
+def distributions(design_space: DesignSpace | str | None = None) -> dict[str, FloatDistribution]:
+    """One uniform distribution per parameter of the space, over its sampling box."""
+    s = load_space(design_space)
+    return {p.name: FloatDistribution(float(p.box_low), float(p.box_high), step=p.resolution)
+            for p in s.parameters}
 
 
-def snapped_vector(params: Mapping[str, float]) -> np.ndarray:
-    """The evaluated design vector: the raw point with ø snapped."""
-    v = raw_vector(params)
-    v[WHEEL_INDEX] = snap_wheel_diameter(v[WHEEL_INDEX])
-    return v
+def raw_vector(params: Mapping[str, float], design_space: DesignSpace | str | None = None) -> np.ndarray:
+    """The sampled point (the space's order; thesis: [λ1, λ2, λ3, ø_raw, o]) of a trial's params."""
+    return np.array([float(params[f]) for f in load_space(design_space).names], dtype=np.float64)
 
 
-def design_of(params: Mapping[str, float]) -> Design:
+def snapped_vector(params: Mapping[str, float], design_space: DesignSpace | str | None = None) -> np.ndarray:
+    """The evaluated design vector: the raw point snapped onto the space's allowed set (thesis: ø)."""
+    s = load_space(design_space)
+    return s.snap(raw_vector(params, s))
+
+
+def evaluated_vectors(params: list[Mapping[str, float]], design_space: DesignSpace | str | None = None) -> np.ndarray:
+    """(B, 5) thesis vectors [λ1, λ2, λ3, ø, o] of a batch of trials: what the evaluators take."""
+    s = load_space(design_space)
+    return s.core_vectors(np.array([snapped_vector(p, s) for p in params], dtype=np.float64).reshape(-1, s.dimension))
+
+
+def design_of(params: Mapping[str, float], design_space: DesignSpace | str | None = None) -> Design:
     """The validated `Design` a trial evaluated."""
-    return Design.from_box(raw_vector(params).tolist())
+    s = load_space(design_space)
+    return Design.from_box(raw_vector(params, s).tolist(), s)
 
 
 def params_of(design: Design) -> dict[str, float]:
-    """Trial params that evaluate `design` (for enqueueing a known design)."""
-    return dict(zip(FIELDS, design.as_vector().tolist(), strict=False))
+    """Trial params that evaluate `design` (for enqueueing a known design), in its space."""
+    return dict(zip(design.space.names, design.space_vector().tolist(), strict=True))

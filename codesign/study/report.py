@@ -159,13 +159,14 @@ def importance_png(db: Path, study_name: str, path: Path, title: str = "") -> st
     """Parameter importances as bars; returns "" or why they could not be computed (no PNG then)."""
     import optuna
 
-    from geometry.design import FIELDS, SYMBOLS
+    from geometry.space import space_from_record
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     with tempfile.TemporaryDirectory() as tmp:  # read a copy: the study's own storage stays untouched
         copy = Path(tmp) / db.name
         shutil.copy2(db, copy)
         study = optuna.load_study(study_name=study_name, storage=f"sqlite:///{copy}")
+        design_space = space_from_record(study.user_attrs.get("design_space"))  # thesis for older studies
         values = {t.value for t in study.get_trials(states=(optuna.trial.TrialState.COMPLETE,))}
         if len(values) < 2:
             return "every trial has the same value, so no parameter explains any of it"
@@ -175,10 +176,10 @@ def importance_png(db: Path, study_name: str, path: Path, title: str = "") -> st
             return f"optuna could not compute them: {exc}"
         del study
     plt = _pyplot()
-    names = [f for f in FIELDS if f in imp][::-1]
+    names = [f for f in design_space.names if f in imp][::-1]
     title = title or study_name
     fig, ax = plt.subplots(figsize=(6.0, 2.8))
-    ax.barh([SYMBOLS[f] for f in names], [imp[f] for f in names], color="#1a9641")
+    ax.barh([design_space.symbols[f] for f in names], [imp[f] for f in names], color="#1a9641")
     for y, f in enumerate(names):
         ax.text(imp[f], y, f" {imp[f]:.2f}", va="center", fontsize=7)
     ax.set_xlim(0, max(1e-9, max(imp.values())) * 1.25)
@@ -427,16 +428,16 @@ def _section_study(f: StudyFiles) -> dict:
 
 
 def _section_designs(f: StudyFiles, designs: dict, work: Path) -> dict:
-    from codesign.selection.charts import radar_chart_png
-    from geometry.design import FIELDS, SYMBOLS
+    from codesign.selection.charts import radar_chart_png, space_of
 
     base = f.spec.baseline
     radar_chart_png(designs, work / "designs_radar.png", dpi=DPI * 4 // 3)
-    header = (["design"] + [SYMBOLS[x] for x in FIELDS]
+    params = space_of(designs).parameters
+    header = (["design"] + [p.symbol for p in params]
               + [f"{t.name} CoT [J/m] (vs {base})" for t in f.tasks])
     rows = []
-    for lab, d in designs.items():
-        cells = [lab] + [f"{x:.2f}" if i < 3 else f"{x:.1f}" for i, x in enumerate(d.as_vector())]
+    for lab, d in designs.items():  # scales to 2 decimals, lengths (mm) to 1
+        cells = [lab] + [f"{x:.2f}" if p.unit == "" else f"{x:.1f}" for p, x in zip(params, d.space_vector())]
         for t in f.tasks:
             r = next((r for r in f.evals[t.name]["rows"] if r["design"] == lab), None)
             cells.append("" if r is None else f"{_fmt(r['cot'])} ({_fmt(r['cot_change_pct'], '{:+.1f}')} %)")
@@ -481,13 +482,14 @@ def _section_task(f: StudyFiles, task, work: Path) -> dict:
             "tracking": shown, "smooth_s": f"{SMOOTH_S:g}"}
 
 
-def at_bounds(vector, margin: float = BOUND_MARGIN) -> list[tuple[str, str, float, float]]:
+def at_bounds(vector, margin: float = BOUND_MARGIN, design_space=None) -> list[tuple[str, str, float, float]]:
     """(field, "lower"/"upper", value, bound) for each parameter within `margin` of its range from
-    a bound of the sampling box."""
-    from geometry.design import BOX_HIGH, BOX_LOW, FIELDS
+    a bound of the design space's sampling box (default: the thesis's)."""
+    from geometry.space import load_space
 
+    s = load_space(design_space)
     out = []
-    for f, x, lo, hi in zip(FIELDS, vector, BOX_LOW, BOX_HIGH, strict=True):
+    for f, x, lo, hi in zip(s.names, vector, s.box_low, s.box_high, strict=True):
         span = hi - lo
         if x - lo <= margin * span:
             out.append((f, "lower", float(x), float(lo)))
@@ -496,19 +498,32 @@ def at_bounds(vector, margin: float = BOUND_MARGIN) -> list[tuple[str, str, floa
     return out
 
 
-def _section_design_space(f: StudyFiles) -> dict:
-    from geometry.design import BOX_HIGH, BOX_LOW, FIELDS, SYMBOLS
+def study_space(f: StudyFiles):
+    """The design space the study's selections searched (their summaries record it; the thesis's for
+    studies run before design spaces existed). Selections over two spaces are refused."""
+    from geometry.errors import DesignSpaceError
+    from geometry.space import default_space, space_from_record
 
+    spaces = {space_from_record(sel.get("design_space")) for sel in f.selected.values()}
+    if len(spaces) > 1:
+        raise DesignSpaceError(f"the study's selections searched {len(spaces)} design spaces: "
+                               f"{', '.join(sorted(s.name for s in spaces))}")
+    return spaces.pop() if spaces else default_space()
+
+
+def _section_design_space(f: StudyFiles) -> dict:
+    s = study_space(f)
+    fields, symbols = s.names, s.symbols
     rows, notes = [], []
     for name, sel in f.selected.items():
-        flags = {x: side for x, side, _, _ in at_bounds(sel["best_design"])}
+        flags = {x: side for x, side, _, _ in at_bounds(sel["best_design"], design_space=s)}
         rows.append([selected_label(name)] + [f"{x:.3g}" + (f" ({flags[k]} bound)" if k in flags else "")
-                                              for k, x in zip(FIELDS, sel["best_design"], strict=True)])
-        notes += [{"task": name, "symbol": SYMBOLS[k], "value": f"{x:.3g}", "side": side, "bound": f"{b:g}"}
-                  for k, side, x, b in at_bounds(sel["best_design"])]
-    box = ["range"] + [f"[{lo:g}, {hi:g}]" for lo, hi in zip(BOX_LOW, BOX_HIGH, strict=True)]
-    return {"header": ["design"] + [SYMBOLS[k] for k in FIELDS], "rows": [box] + rows, "notes": notes,
-            "margin": f"{BOUND_MARGIN:.0%}"}
+                                              for k, x in zip(fields, sel["best_design"], strict=True)])
+        notes += [{"task": name, "symbol": symbols[k], "value": f"{x:.3g}", "side": side, "bound": f"{b:g}"}
+                  for k, side, x, b in at_bounds(sel["best_design"], design_space=s)]
+    box = ["range"] + [f"[{lo:g}, {hi:g}]" for lo, hi in zip(s.box_low, s.box_high, strict=True)]
+    return {"header": ["design"] + [symbols[k] for k in fields], "rows": [box] + rows, "notes": notes,
+            "margin": f"{BOUND_MARGIN:.0%}", "space": s.record()}
 
 
 def _section_consistency(f: StudyFiles, work: Path) -> dict:
@@ -678,9 +693,10 @@ def build_report(ctx, work: Path) -> dict[str, Any]:
     from geometry.design import Design
 
     f = StudyFiles(ctx.root, ctx.spec, ctx.tasks)
-    designs = {lab: Design.from_vector(v) for lab, v in f.spec.designs_to_compare}
+    space = study_space(f)
+    designs = {lab: Design.from_vector(v, space) for lab, v in f.spec.designs_to_compare}
     for t in f.tasks:
-        designs[selected_label(t.name)] = Design.from_vector(f.selected[t.name]["best_design"])
+        designs[selected_label(t.name)] = Design.from_vector(f.selected[t.name]["best_design"], space)
     prov = provenance(f)
     renders, info = _section_renders(f, work)
     sections = [("study", _section_study(f)), ("designs", _section_designs(f, designs, work)),
@@ -697,7 +713,8 @@ def build_report(ctx, work: Path) -> dict[str, Any]:
             raise RuntimeError(f"report: the page links {link!r}, which is not a file of the report folder")
     (work / "index.html").write_text(page)
     return {**info, "images": sorted(p.name for p in work.glob("*.png")),
-            "bounds": {n: [list(b) for b in at_bounds(sel["best_design"])] for n, sel in f.selected.items()}}
+            "bounds": {n: [list(b) for b in at_bounds(sel["best_design"], design_space=space)]
+                       for n, sel in f.selected.items()}}
 
 
 __all__ = ["StudyFiles", "at_bounds", "build_report", "commanded_axes", "commanded_path", "history_png",

@@ -83,7 +83,8 @@ def select_task(ctx, task, work: Path, *, seed: int | None = None, name: str | N
     summary = {
         "task": task.name, "task_digest": task.digest(), "seed": seed, "storage": f"{name}.db",
         "study_name": name, "n_complete": result.n_complete, "best_trial": result.best_trial,
-        "best_value": result.best_value, "best_design": result.best_design.as_vector().tolist(),
+        "best_value": result.best_value, "best_design": result.best_design.space_vector().tolist(),
+        "design_space": result.best_design.space.record(),
         "best_params": result.best_params, "best_is_penalty": result.best_is_penalty,
         "n_failed_designs": result.n_failed_designs, "penalty": task.penalty, "trials": trials,
     }
