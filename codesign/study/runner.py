@@ -104,6 +104,12 @@ class Context:
     def policy_tag(self) -> str:
         return f"sha256:{self.policy_info()['sha256'][:16]}"
 
+    def design_space(self):
+        """The design space the policy was trained on (policy.json; the thesis's for studies before spaces)."""
+        from geometry.space import space_from_record
+
+        return space_from_record(self.policy_info().get("design_space"))
+
     def evaluator(self, task, *, evaluation: bool = False):
         """The task's evaluator: as selection runs it, or (`evaluation`) as `dogger evaluate` does."""
         from codesign.study.evaluators import evaluator_for
@@ -155,6 +161,9 @@ def stage_policy(ctx: Context, work: Path) -> dict[str, Any]:
         source = packaged_policy_dir(spec.source) if spec.policy == POLICY_PACKAGED else Path(spec.policy)
         ckpt = checkpoint_file(source).resolve()
         info = {"source": str(source), "checkpoint": str(ckpt), "sha256": state.sha256_file(ckpt)}
+    from codesign.bundle import policy_space
+
+    info["design_space"] = policy_space(ckpt).record()  # what the selection searches
     state.write_json(work / "policy.json", info)
     return {"checkpoint_sha256": info["sha256"]}
 
@@ -241,10 +250,12 @@ def _cross_validation(task: str, picks: list[str], by_label: dict) -> dict[str, 
             "best_design": best, "own_pick_is_best": best == own}
 
 
-def _design(vector: list[float]):
+def _design(vector: list[float], record: dict | None = None):
+    """The selected design over its selection's design space (the thesis's for older summaries)."""
     from geometry.design import Design
+    from geometry.space import space_from_record
 
-    return Design.from_vector(vector)
+    return Design.from_vector(vector, space_from_record(record))
 
 
 def stage_export(ctx: Context, work: Path) -> dict[str, Any]:
@@ -253,7 +264,7 @@ def stage_export(ctx: Context, work: Path) -> dict[str, Any]:
 
     out: dict[str, Any] = {}
     for name, sel in ctx.selected().items():
-        design = _design(sel["best_design"])
+        design = _design(sel["best_design"], sel.get("design_space"))
         manifest = export_design(design, work / name / "print")
         ctx.say(f"  export {name}: {design.label()} print files ({len(manifest['parts'])} parts)")
         ctx.hook("export", task=name, written="print")
@@ -273,9 +284,9 @@ def stage_bundle(ctx: Context, work: Path) -> dict[str, Any]:
     env = training_env(ctx.checkpoint())  # the [trained] ranges of the policy's own randomisation
     out: dict[str, Any] = {}
     for name, sel in ctx.selected().items():
-        design = _design(sel["best_design"])
+        design = _design(sel["best_design"], sel.get("design_space"))
         path = write_bundle(arrays, design.as_vector(), deploy_params_from_spec(design, env=env),
-                            ctx.root / "export" / name / "mjcf", work / name)
+                            ctx.root / "export" / name / "mjcf", work / name, space=design.space)
         load_bundle(path)
         ctx.say(f"  bundle {name}: {design.label()} → bundle/{name}")
         out[name] = {"design": design.as_vector().tolist()}

@@ -69,7 +69,8 @@ def select_task(ctx, task, work: Path, *, seed: int | None = None, name: str | N
                         study_name=name, seed=seed,
                         plan=BatchPlan(batch_size=spec.batch, startup_batch=spec.batch),
                         sampler=SamplerConfig(n_startup_trials=spec.startup_trials),
-                        policy=ctx.policy_tag(), progress=progress, stop_after_s=ctx.time_left())
+                        policy=ctx.policy_tag(), progress=progress, stop_after_s=ctx.time_left(),
+                        design_space=ctx.design_space())
         study = optuna.load_study(study_name=name, storage=handle.storage)
         trials = [{"number": t.number, "state": t.state.name, "value": finite_or_none(t.value),
                    "params": {k: float(v) for k, v in t.params.items()},

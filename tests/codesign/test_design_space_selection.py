@@ -129,3 +129,22 @@ def test_the_report_design_space_section_reads_the_selections_space():
     other = {"best_design": [1.0, 0.0], "design_space": {**TWO.record(), "file": "/nowhere/two.toml"}}
     with pytest.raises(DesignSpaceError, match=r"design space two .* is not here"):
         study_space(SimpleNamespace(selected={"task1": other}))
+
+
+def test_the_study_reads_its_policy_s_space_and_builds_selected_designs_over_it(tmp_path):
+    import json
+    from types import SimpleNamespace
+
+    from codesign.study import runner
+
+    ctx = SimpleNamespace(root=tmp_path)
+    (tmp_path / "policy").mkdir()
+    (tmp_path / "policy" / "policy.json").write_text(json.dumps({"sha256": "ab"}))  # before design spaces
+    assert runner.Context.design_space(SimpleNamespace(policy_info=lambda: runner.Context.policy_info(ctx))) \
+        == default_space()
+    record = default_space().record()
+    (tmp_path / "policy" / "policy.json").write_text(json.dumps({"sha256": "ab", "design_space": record}))
+    assert runner.Context.design_space(SimpleNamespace(policy_info=lambda: runner.Context.policy_info(ctx))) \
+        == default_space()
+    assert runner._design([0.86, 1.02, 1.28, 33.0, 6.0]) == Design.named("d1star")
+    assert runner._design([0.86, 1.02, 1.28, 33.0, 6.0], record) == Design.named("d1star")
