@@ -155,6 +155,42 @@ def tabulate(spec: RobotSpec) -> MassTable:
 
 
 TABLE_RESOURCE = "data/mass_table.npz"
+# Spec fields the solids of every part are built from (hole sizes, print settings, densities, the
+# linkage's pivots, the nominal lengths the scales multiply); `parts.<kind>.*` changes that part alone.
+_ALL_PARTS_FIELDS = ("holes.", "print.", "materials.", "linkage.", "legs.thigh_length", "legs.shank_length",
+                     "legs.foot_length")
+
+
+def parts_changed(spec: RobotSpec) -> frozenset[str]:
+    """Part kinds whose solids `spec.overrides` (a design space's drives) may change: the table, fitted
+    on the packaged spec, does not hold for them (`geometry.parts.batch_parts` builds them in CAD)."""
+    out: set[str] = set()
+    for path, _ in spec.overrides:
+        if path.startswith(_ALL_PARTS_FIELDS):
+            return frozenset(KINDS)
+        if path.startswith("parts."):
+            out.add(path.split(".")[1])
+    return frozenset(out)
+
+
+_CAD_PRINTED: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def overridden_moments(kind: str, x: float, spec: RobotSpec) -> tuple[np.ndarray, np.ndarray]:
+    """`cad_moments` cached per (part, value, spec file, overrides): for a spec whose overrides
+    change the part (imports cadquery)."""
+    key = (kind, float(x), spec.sha256, spec.overrides)
+    if key not in _CAD_PRINTED:
+        _CAD_PRINTED[key] = _cad_moments(kind, float(x), spec)
+    return _CAD_PRINTED[key]
+
+
+def cad_printed(kind: str, x: float, spec: RobotSpec):
+    """Printed (mass, first, second) of one part from its CAD solid under `spec`: what the table gives
+    for the packaged spec, for a spec whose overrides change the part."""
+    solid, core = overridden_moments(kind, x, spec)
+    density = spec.materials[spec.parts_mm[kind]["material"]]
+    return _unpack(density * (solid - (1.0 - spec.print_settings.infill) * core))
 
 
 @functools.cache

@@ -17,7 +17,7 @@ import numpy as np
 from geometry.catalogue import CATALOGUE, KINDS, PartKind, cad_value, parameter_of, parts_for
 from geometry.design import Design
 from geometry.kinematics import LegLengths, frame_points
-from geometry.mass_table import MassTable, default_table
+from geometry.mass_table import MassTable, cad_printed, default_table, overridden_moments, parts_changed
 from geometry.massprops import Moments, occ_moments, printed_moments
 from geometry.spec import PrintSettings, RobotSpec, default_spec
 
@@ -70,13 +70,18 @@ def batch_parts(designs: np.ndarray, spec: RobotSpec | None = None,
     columns = {"thigh_scale": 0, "shank_scale": 1, "foot_scale": 2, "wheel_diameter_mm": 3,
                "spring_offset_mm": 4}
     mass, first, second, present = {}, {}, {}, {}
+    changed = parts_changed(spec)  # parts a design space's spec overrides change: from CAD, not the table
     for kind in CATALOGUE:
         x = d[:, columns[kind.parameter]] if kind.parameter else np.zeros(len(d))
         has = d[:, 3] > 0 if kind.needs_spring else np.ones(len(d), dtype=bool)
         # The table is only valid inside the parameter's domain: absent parts are evaluated at the
         # domain's low end and then zeroed, so no extrapolated number leaks out.
         lo, _ = table.domains[kind.name]
-        m, f, s = table.printed(kind.name, np.where(has, x, lo), spec)
+        if kind.name in changed:
+            rows = [cad_printed(kind.name, float(v), spec) for v in np.where(has, x, lo)]
+            m, f, s = (np.array([r[i] for r in rows]) for i in range(3))
+        else:
+            m, f, s = table.printed(kind.name, np.where(has, x, lo), spec)
         w = has.astype(np.float64)
         mass[kind.name], first[kind.name] = m * w, f * w[:, None]
         second[kind.name], present[kind.name] = s * w[:, None, None], has
@@ -106,12 +111,13 @@ def leg_parts(design: Design, spec: RobotSpec | None = None, *, with_solids: boo
         return {k.name: _cad_part(k, design, spec, settings, frames[k.name]) for k in parts_for(design)}
     batch = batch_parts(design.as_vector()[None], spec)
     table = default_table()
+    changed = parts_changed(spec)
     out = {}
     for kind in parts_for(design):
         x = parameter_of(kind, design)
         moments = Moments(float(batch.mass[kind.name][0]), batch.first[kind.name][0],
                           batch.second[kind.name][0])
-        solid_unit = table.raw(kind.name, x)[0]
+        solid_unit = (overridden_moments(kind.name, x, spec) if kind.name in changed else table.raw(kind.name, x))[0]
         density = spec.materials[spec.parts_mm[kind.name]["material"]]
         out[kind.name] = Part(kind, x, 4 * kind.per_leg, spec.parts_mm[kind.name]["material"],
                               {n: v for n, v in frames[kind.name].items()}, moments,

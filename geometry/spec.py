@@ -93,6 +93,9 @@ class RobotSpec:
     printer_bed_mm: tuple[float, float, float]
     holes_mm: dict[str, float]
     parts_mm: dict[str, dict[str, object]]
+    # `section.key` numbers a design's space set over the file's (sorted; empty for the file itself):
+    # `sha256` stays the file's, and the mass table is not used for the parts these change.
+    overrides: tuple[tuple[str, float], ...] = ()
 
     @property
     def armature(self) -> float:
@@ -245,6 +248,7 @@ def parse_spec(text: str, *, source: str = "robot_spec.toml",
         printer_bed_mm=_vec(raw["printer"], "bed", 3, "printer"),
         holes_mm={k: float(v) for k, v in raw["holes"].items()},
         parts_mm={k: dict(v) for k, v in parts.items()},
+        overrides=tuple(sorted((k, float(v)) for k, v in (overrides or {}).items())),
     )
     lo, hi = spec.joint_ranges["knee_flexion"]
     if not lo < spec.standing_knee_flexion < hi:
