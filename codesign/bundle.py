@@ -338,13 +338,12 @@ def deploy_params_from_spec(design: Any, spec: Any = None, env: Any = None) -> d
 
     Args:
       design: a geometry.Design.
-      spec: a geometry RobotSpec (default: the package's robot_spec.toml).
+      spec: a geometry RobotSpec (default: the design's, `Design.robot_spec()`: the package's robot_spec.toml).
       env: the policy's training EnvConfig, for its Kp/Kd randomisation (default: the thesis's).
     """
     from geometry.kinematics import LegLengths, standing_pose
-    from geometry.spec import default_spec
 
-    spec = default_spec() if spec is None else spec
+    spec = design.robot_spec() if spec is None else spec
     pose = standing_pose(LegLengths.of(design, spec), spec)
     per_leg = [0.0, float(pose.hip_pitch), float(pose.knee_motor)]
     ranges = [spec.joint_ranges[j] for j in ("hip_abduction", "hip_pitch", "knee_motor")]

@@ -44,7 +44,7 @@ from geometry.catalogue import CATALOGUE, parts_for
 from geometry.design import Design
 from geometry.kinematics import LegLengths, frame_points
 from geometry.massprops import MassProps, Moments, mesh_moments, printed_moments
-from geometry.spec import RobotSpec, default_spec
+from geometry.spec import RobotSpec
 from mjcf_builder import names
 
 REFERENCE = "CAD"
@@ -100,7 +100,7 @@ def _mesh_unit_moments(mesh, what: str) -> Moments:
 
 def mesh_part_moments(design: Design, spec: RobotSpec | None = None) -> dict[str, Moments]:
     """Printed moments of every part from its meshes: ρ·(S_mesh − (1 − f)·C_mesh), part frame, SI."""
-    spec = spec or default_spec()
+    spec = spec or design.robot_spec()
     infill = spec.print_settings.infill
     out = {}
     for name, (solid, core) in cad_meshes(design).items():
@@ -117,7 +117,7 @@ def composed_bodies(part_moments: dict[str, Moments], design: Design,
     from geometry.parts import BatchParts
     from mjcf_builder.params import body_moments
 
-    spec = spec or default_spec()
+    spec = spec or design.robot_spec()
     d = design.as_vector()[None]
     mass, first, second, present = {}, {}, {}, {}
     for kind in CATALOGUE:
