@@ -139,6 +139,11 @@ def _check_resume_config(ckpt: ckpt_lib.Checkpoint, run: _Run) -> None:
     if sizes != (env.observation_size, env.action_size):
         raise ConfigError(f"cannot resume {ckpt.path}: it has observation/action sizes {sizes}, the env has "
                           f"{(env.observation_size, env.action_size)}")
+    saved_space, now_space = ckpt.meta.get("design_space"), getattr(env, "design_space", None)
+    if saved_space and now_space and saved_space.get("sha256") != now_space.get("sha256"):
+        raise ConfigError(f"cannot resume {ckpt.path}: it was trained on design space {saved_space.get('name')} "
+                          f"(sha256 {str(saved_space.get('sha256'))[:12]}), the env draws from {now_space['name']} "
+                          f"(sha256 {now_space['sha256'][:12]})")
 
 
 def _start_state(run: _Run, resume: bool) -> tuple[TrainState, list[dict[str, float]]]:

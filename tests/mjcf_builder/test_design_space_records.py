@@ -138,3 +138,26 @@ def test_bundle_manifest_design_space_entry():
     with pytest.raises(BundleError, match=r"design space one \(one.toml\) has parameters thigh_scale: a bundle "
                                           r"carries exactly the five thesis quantities"):
         manifest_design_space(small)
+
+
+def test_a_resume_on_another_design_space_is_refused():
+    pytest.importorskip("jax")
+    from types import SimpleNamespace
+
+    from codesign.ppo.config import ConfigError, load_preset
+    from codesign.ppo.trainer import _check_resume_config
+
+    cfg = load_preset("smoke").ppo
+    thesis, other = default_space().record(), _copy_space().record()
+    env = SimpleNamespace(observation_size=540, action_size=12, design_space=thesis)
+    run = SimpleNamespace(config=cfg, core=SimpleNamespace(env=env))
+
+    def ckpt(space):
+        meta = {"observation_size": 540, "action_size": 12} | ({"design_space": space} if space else {})
+        return SimpleNamespace(ppo_config=cfg.to_dict(), meta=meta, path="run/checkpoints/c.ckpt")
+
+    _check_resume_config(ckpt(thesis), run)
+    _check_resume_config(ckpt(None), run)  # a checkpoint written before design spaces existed
+    with pytest.raises(ConfigError, match=r"cannot resume run/checkpoints/c.ckpt: it was trained on design space "
+                                          r"copy \(sha256 .{12}\), the env draws from thesis"):
+        _check_resume_config(ckpt(other), run)
