@@ -601,11 +601,30 @@ def _constraint(refuse: _Refuse, i: int, t: object, names: tuple[str, ...]) -> C
     return Constraint(cname, tuple(terms), lo, hi, desc if isinstance(desc, str) else "")
 
 
+def _single_feasible(params: tuple[Parameter, ...], names: tuple[str, ...], c: Constraint) -> bool:
+    """One constraint, exactly and without scipy: over each choice of off/on for its parameters with an
+    off value, Σ coefficient·parameter takes every value of an interval; some interval must meet the
+    constraint's [min, max]."""
+    terms = [(params[names.index(n)], coef) for n, coef in c.terms]
+    switchable = [i for i, (p, _) in enumerate(terms) if p.off is not None]
+    for offs in itertools.product((False, True), repeat=len(switchable)):
+        off_set = {i for i, on in zip(switchable, offs) if on}
+        lo = hi = 0.0
+        for i, (p, coef) in enumerate(terms):
+            ends = (coef * p.off,) * 2 if i in off_set else (coef * p.low, coef * p.high)
+            lo, hi = lo + min(ends), hi + max(ends)
+        if (c.max is None or lo <= c.max) and (c.min is None or hi >= c.min):
+            return True
+    return False
+
+
 def _lp_feasible(params: tuple[Parameter, ...], names: tuple[str, ...], constraints: Iterable[Constraint]) -> bool:
     """Whether some point of the space (each parameter in [low, high], or at its off value) satisfies all
-    `constraints`: a feasibility LP (scipy's HiGHS) per choice of off/on for the parameters with an off
-    value that the constraints involve."""
+    `constraints`: exactly for one constraint (`_single_feasible`), else a feasibility LP (scipy's
+    HiGHS, the `sim` extra) per choice of off/on for the parameters with an off value they involve."""
     constraints = list(constraints)
+    if len(constraints) == 1:
+        return _single_feasible(params, names, constraints[0])
     involved = sorted({names.index(n) for c in constraints for n in c.parameters})
     switchable = [i for i in involved if params[i].off is not None]
     rows, rhs = [], []
@@ -722,7 +741,9 @@ def parse_space(text: str, *, file: str = "<space>") -> DesignSpace:
             raise refuse(f"the nominal design breaks {c.text(symbols)} (its left side is {c.value(nominal):g})",
                          constraint=c.name)
     if constraints:
-        checks.append(f"{len(constraints)} constraint(s) satisfiable over the box (LP) and met by the nominal design")
+        how = "(interval arithmetic)" if len(constraints) == 1 else "(each by interval arithmetic, together by an LP)"
+        checks.append(f"{len(constraints)} constraint(s) satisfiable over the box {how} and met by the nominal "
+                      "design")
     designs_raw = raw.get("designs", {})
     if not isinstance(designs_raw, dict):
         raise refuse("[designs] must be a table of name = [values]")

@@ -245,3 +245,30 @@ def test_an_undriven_thesis_quantity_stays_at_the_nominal_robot():
     with pytest.raises(DesignError, match=r"foot_scale = 1.2 is fixed at 1 in design space mini"):
         Design(0.9, 1.0, 1.2, 0.0, 4.0, space=s)
     assert d.label() == "d[0.9,4]"
+
+
+def test_one_constraint_is_decided_exactly_without_scipy_and_agrees_with_the_lp():
+    """A single constraint is checked by interval arithmetic (a base install has no scipy); it agrees
+    with the LP on random constraints over the thesis's parameters (ø's off value included)."""
+    import geometry.space as gs
+
+    s = default_space()
+    rng = np.random.default_rng(4)
+    seen = set()
+    for _ in range(300):
+        k = rng.integers(1, 4)
+        names = tuple(rng.choice(s.names, size=k, replace=False))
+        terms = tuple(sorted(((n, float(rng.choice([-1, 1]) * rng.uniform(0.5, 50))) for n in names),
+                             key=lambda t: s.index(t[0])))
+        bound = float(rng.uniform(-200, 200))
+        c = gs.Constraint("c", terms, max=bound) if rng.random() < 0.5 else gs.Constraint("c", terms, min=bound)
+        exact = gs._single_feasible(s.parameters, s.names, c)
+        lp = gs._lp_feasible(s.parameters, s.names, [c, gs.Constraint("free", ((names[0], 1.0),), max=1e9)])
+        assert exact == lp, c
+        seen.add(exact)
+    assert seen == {True, False}
+    # ø's off value 0 is a point apart from [5, 50]: ø ≤ 2 holds only there
+    only_off = gs.Constraint("c", (("wheel_diameter_mm", 1.0),), max=2.0)
+    assert gs._single_feasible(s.parameters, s.names, only_off)
+    gap = gs.Constraint("c", (("wheel_diameter_mm", 1.0),), min=1.0, max=4.0)  # inside the unprintable gap
+    assert not gs._single_feasible(s.parameters, s.names, gap)

@@ -42,7 +42,7 @@ def test_space_show_of_a_file_with_a_resolution_and_a_constraint(tmp_path):
     result = runner.invoke(app, ["space", "show", str(path)], env=WIDE)
     assert result.exit_code == 0, result.output
     assert "constraint thigh_vs_shank: λ1 - λ2 ≤ 0.6" in result.output
-    assert "ok 1 constraint(s) satisfiable over the box (LP) and met by the nominal design" in result.output
+    assert "ok 1 constraint(s) satisfiable over the box (interval arithmetic) and met by the nominal design" in result.output
     assert any(line.startswith("│ 4 ") and "│        0.5 │" in line for line in result.output.splitlines())
 
 
