@@ -164,3 +164,11 @@ def test_the_base_install_runs_the_robot_commands_and_names_the_extras_of_the_ot
         assert f"`{command}` needs the '{extra}' extra" in text, text
         assert f"pip install 'dogger-codesign[{extra}]'" in text and "Traceback" not in text
     assert not (tmp_path / "out").exists()
+
+
+def test_the_base_install_reads_design_spaces(allowed):
+    """`dogger space show|list` need numpy alone (one constraint is decided without scipy)."""
+    show, listed = dogger_many(allowed, [["space", "show", "hips_and_feet"], ["space", "list"]])
+    assert show["code"] == 0, show
+    assert "constraint legs_clear" in show["out"] and "ok 1 constraint(s) satisfiable" in show["out"]
+    assert listed["code"] == 0 and "thesis" in listed["out"] and "hips_and_feet" in listed["out"], listed
