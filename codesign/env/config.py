@@ -107,6 +107,11 @@ class EnvConfig:
             raise EnvConfigError(f"env.reward_weights: unknown term(s) {', '.join(unknown)}; "
                                  f"terms: {', '.join(REWARD_WEIGHTS)}")
         space = self.space  # the space file's refusals, and its sha256 against the recorded one
+        if not space.core_only:  # refused here, before anything compiles (bank.py would refuse it later)
+            other = ", ".join(p.name for p in space.parameters if p.core_field is None or len(p.drives) > 1)
+            raise EnvConfigError(
+                f"env.design_space = {self.design_space!r}: parameter(s) {other} drive robot-spec fields beyond "
+                "λ1, λ2, λ3, ø, o; the env's batched model fields take only those five (docs/design_spaces.md)")
         if self.fixed_design:
             from geometry.design import Design
 

@@ -161,3 +161,11 @@ def test_a_resume_on_another_design_space_is_refused():
     with pytest.raises(ConfigError, match=r"cannot resume run/checkpoints/c.ckpt: it was trained on design space "
                                           r"copy \(sha256 .{12}\), the env draws from thesis"):
         _check_resume_config(ckpt(other), run)
+
+
+def test_the_env_refuses_a_space_its_batched_fields_cannot_carry():
+    from codesign.env.config import EnvConfig, EnvConfigError
+
+    with pytest.raises(EnvConfigError, match=r"env.design_space = 'hips_and_feet': parameter\(s\) hip_x, hip_y, "
+                                             r"foot_radius drive robot-spec fields beyond λ1, λ2, λ3, ø, o"):
+        EnvConfig(design_space="hips_and_feet")
