@@ -4,10 +4,11 @@
 """
 
 from geometry.design import NAMED, Design, parse_designs
-from geometry.errors import DesignError, GeometryError, SolidError, SpecError
+from geometry.errors import DesignError, DesignSpaceError, GeometryError, SolidError, SpecError
+from geometry.space import DesignSpace, default_space, load_space
 from geometry.spec import RobotSpec, default_spec
 
 __all__ = [
-    "NAMED", "Design", "DesignError", "GeometryError", "RobotSpec", "SolidError", "SpecError",
-    "default_spec", "parse_designs",
+    "NAMED", "Design", "DesignError", "DesignSpace", "DesignSpaceError", "GeometryError", "RobotSpec",
+    "SolidError", "SpecError", "default_space", "default_spec", "load_space", "parse_designs",
 ]
