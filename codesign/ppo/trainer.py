@@ -139,6 +139,11 @@ def _check_resume_config(ckpt: ckpt_lib.Checkpoint, run: _Run) -> None:
     if sizes != (env.observation_size, env.action_size):
         raise ConfigError(f"cannot resume {ckpt.path}: it has observation/action sizes {sizes}, the env has "
                           f"{(env.observation_size, env.action_size)}")
+    saved_space, now_space = ckpt.meta.get("design_space"), getattr(env, "design_space", None)
+    if saved_space and now_space and saved_space.get("sha256") != now_space.get("sha256"):
+        raise ConfigError(f"cannot resume {ckpt.path}: it was trained on design space {saved_space.get('name')} "
+                          f"(sha256 {str(saved_space.get('sha256'))[:12]}), the env draws from {now_space['name']} "
+                          f"(sha256 {now_space['sha256'][:12]})")
 
 
 def _start_state(run: _Run, resume: bool) -> tuple[TrainState, list[dict[str, float]]]:
@@ -171,6 +176,8 @@ def _save(run: _Run, state: TrainState, iteration: int, history: list[dict[str, 
         "observation_size": env.observation_size, "action_size": env.action_size,
         "network_kind": run.core.networks.kind, "has_env_state": cfg.checkpoint_env_state,
     }
+    if getattr(env, "design_space", None):  # the quadruped env's design space (name, sha256, file)
+        meta["design_space"] = dict(env.design_space)
     return ckpt_lib.save_checkpoint(run.ckpt_dir, state, meta=meta, ppo_config=cfg.to_dict(), history=history,
                                     keep=cfg.keep_checkpoints)
 

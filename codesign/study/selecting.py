@@ -69,7 +69,8 @@ def select_task(ctx, task, work: Path, *, seed: int | None = None, name: str | N
                         study_name=name, seed=seed,
                         plan=BatchPlan(batch_size=spec.batch, startup_batch=spec.batch),
                         sampler=SamplerConfig(n_startup_trials=spec.startup_trials),
-                        policy=ctx.policy_tag(), progress=progress, stop_after_s=ctx.time_left())
+                        policy=ctx.policy_tag(), progress=progress, stop_after_s=ctx.time_left(),
+                        design_space=ctx.design_space())
         study = optuna.load_study(study_name=name, storage=handle.storage)
         trials = [{"number": t.number, "state": t.state.name, "value": finite_or_none(t.value),
                    "params": {k: float(v) for k, v in t.params.items()},
@@ -83,7 +84,8 @@ def select_task(ctx, task, work: Path, *, seed: int | None = None, name: str | N
     summary = {
         "task": task.name, "task_digest": task.digest(), "seed": seed, "storage": f"{name}.db",
         "study_name": name, "n_complete": result.n_complete, "best_trial": result.best_trial,
-        "best_value": result.best_value, "best_design": result.best_design.as_vector().tolist(),
+        "best_value": result.best_value, "best_design": result.best_design.space_vector().tolist(),
+        "design_space": result.best_design.space.record(),
         "best_params": result.best_params, "best_is_penalty": result.best_is_penalty,
         "n_failed_designs": result.n_failed_designs, "penalty": task.penalty, "trials": trials,
     }
