@@ -9,6 +9,11 @@ folder for this run only (removed at the end), so no run sees another's programs
 fixes a console's width from COLUMNS when the console is made (at import), so the CLI tests that
 ask for wide output (`env={"COLUMNS": ...}`) would get 80 there and nowhere else. The workers drop it.
 
+Outside tools (PrusaSlicer, Chromium, urdfdom's check_urdf, PostgreSQL, an offscreen OpenGL backend):
+a test that needs one asks the `need_tool` fixture. Where the tool is missing the test is skipped,
+"missing tool NAME", and the run's summary counts those skips; but `.ci/run` lists in DOGGER_CI_TOOLS
+the tools it installed or found, and a test that finds one of those missing fails instead.
+
 Scheduling (`make test` runs `--dist loadgroup`): each file's tests stay on one worker (its module
 fixtures are built once), and every test that uses the session's smoke study (tests/study/conftest.py,
 ~10 minutes of training, selection and report on a CI core) runs on one worker, so that it is built
@@ -41,6 +46,45 @@ def pytest_unconfigure(config) -> None:
 
 
 import pytest  # noqa: E402
+
+MISSING_TOOL = "missing tool "
+
+
+def ci_tools() -> set[str]:
+    """The tools `.ci/run` provided (DOGGER_CI_TOOLS, comma-separated); empty outside CI."""
+    return {t.strip() for t in os.environ.get("DOGGER_CI_TOOLS", "").split(",") if t.strip()}
+
+
+@pytest.fixture(scope="session")
+def need_tool():
+    """`need_tool(name, found, hint)`: `found` if truthy (a path, a URL, a backend); else the test is
+    skipped as "missing tool NAME: HINT", or fails where `.ci/run` provided that tool."""
+
+    def need(name: str, found, hint: str):
+        if found:
+            return found
+        if name in ci_tools():
+            pytest.fail(f"{name} is missing although .ci/run provides it on this machine: {hint}", pytrace=False)
+        pytest.skip(f"{MISSING_TOOL}{name}: {hint}")
+
+    return need
+
+
+def pytest_terminal_summary(terminalreporter) -> None:
+    """Count the tests skipped for a missing tool, by tool."""
+    counts: dict[str, int] = {}
+    for report in terminalreporter.stats.get("skipped", []):
+        reason = str(report.longrepr[2]) if isinstance(report.longrepr, tuple) else str(report.longrepr)
+        reason = reason.removeprefix("Skipped: ")
+        if reason.startswith(MISSING_TOOL):
+            name = reason[len(MISSING_TOOL):].split(":", 1)[0]
+            counts[name] = counts.get(name, 0) + 1
+    if counts:
+        terminalreporter.write_line("skipped for a missing tool: " + ", ".join(
+            f"{name} {n}" for name, n in sorted(counts.items())) + f" ({sum(counts.values())} in all)")
+    else:
+        terminalreporter.write_line("skipped for a missing tool: none")
+
 
 SMOKE_GROUP = "smoke_study"
 

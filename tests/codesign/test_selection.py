@@ -97,12 +97,10 @@ def _trials(url: str, study: str, states=None) -> list:
     return optuna.load_study(study_name=study, storage=_storage(url)).get_trials(states=states)
 
 
-def _url(kind: str, tmp_path: Path) -> str:
+def _url(kind: str, tmp_path: Path, need_tool) -> str:
     if kind == "postgres":
-        url = os.environ.get("DOGGER_TEST_POSTGRES_URL")
-        if not url:
-            pytest.skip("DOGGER_TEST_POSTGRES_URL is not set (start a server with .ci/postgres.sh)")
-        return url
+        return need_tool("postgres", os.environ.get("DOGGER_TEST_POSTGRES_URL"),
+                         "DOGGER_TEST_POSTGRES_URL is not set (start a server with .ci/postgres.sh)")
     return {"sqlite": f"sqlite:///{tmp_path}/study.db", "journal": f"journal://{tmp_path}/study.log"}[kind]
 
 
@@ -306,8 +304,8 @@ def test_a_time_limited_call_stops_after_a_round_and_the_next_continues(tmp_path
 
 
 @pytest.mark.parametrize("kind", ["sqlite", "journal"])
-def test_killed_worker_loses_nothing_and_counts_nothing_twice(tmp_path, kind):
-    url, study, policy = _url(kind, tmp_path), "kill", "analytic:bowl:0.4"
+def test_killed_worker_loses_nothing_and_counts_nothing_twice(tmp_path, kind, need_tool):
+    url, study, policy = _url(kind, tmp_path, need_tool), "kill", "analytic:bowl:0.4"
     proc = _worker(url, study, policy, budget=60)
     deadline = time.monotonic() + 60
     while True:
@@ -357,8 +355,8 @@ def test_killed_worker_loses_nothing_and_counts_nothing_twice(tmp_path, kind):
 
 
 @pytest.mark.parametrize("kind", STORAGES)
-def test_two_workers_share_one_budget(tmp_path, kind):
-    url, study = _url(kind, tmp_path), f"two-{uuid.uuid4().hex[:8]}"
+def test_two_workers_share_one_budget(tmp_path, kind, need_tool):
+    url, study = _url(kind, tmp_path, need_tool), f"two-{uuid.uuid4().hex[:8]}"
     barrier = tmp_path / "barrier"
     barrier.mkdir()
     procs = [_worker(url, study, "analytic:coupled:0.15", 50, barrier, workers=2) for _ in range(2)]
@@ -381,8 +379,8 @@ def test_two_workers_share_one_budget(tmp_path, kind):
 
 @pytest.mark.filterwarnings("ignore:Heartbeat of storage is supposed")
 @pytest.mark.parametrize("kind", ["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)])
-def test_stale_heartbeat_of_another_machine_is_failed_and_retried(tmp_path, kind):
-    url = _url(kind, tmp_path)
+def test_stale_heartbeat_of_another_machine_is_failed_and_retried(tmp_path, kind, need_tool):
+    url = _url(kind, tmp_path, need_tool)
     handle = open_storage(url, heartbeat_interval=1, grace_period=1, stale_callback=workers.retry_callback(1))
     name = f"hb-{uuid.uuid4().hex[:8]}"
     study = optuna.create_study(storage=handle.storage, study_name=name)
@@ -403,12 +401,12 @@ def test_stale_heartbeat_of_another_machine_is_failed_and_retried(tmp_path, kind
 
 
 @pytest.mark.parametrize("kind", ["sqlite", "journal"])
-def test_a_study_file_copied_mid_round_from_another_machine_is_continued(tmp_path, kind, caplog):
+def test_a_study_file_copied_mid_round_from_another_machine_is_continued(tmp_path, kind, caplog, need_tool):
     """A SQLite study copied here while another machine's worker had a round RUNNING (a study moved
     between a laptop and a GPU machine): those trials are failed as copied and their designs asked
     again, and the budget is met. A journal file may be shared by machines (NFS), so there another
     machine's RUNNING trial is left to its worker."""
-    url, name, policy = _url(kind, tmp_path), f"copied-{uuid.uuid4().hex[:8]}", "sha256:copied"
+    url, name, policy = _url(kind, tmp_path, need_tool), f"copied-{uuid.uuid4().hex[:8]}", "sha256:copied"
     select(make_evaluator("analytic:bowl", TASK), TASK, budget=20, storage=url, study_name=name,
            sampler=SMALL, plan=BatchPlan(10), policy=policy)
     handle = open_storage(url)

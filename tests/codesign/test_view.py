@@ -74,15 +74,14 @@ def test_bad_input_is_one_line_and_exit_2(walker, tmp_path):
     assert len(r.output.strip().splitlines()) <= 3  # one line, wrapped by the console at most
 
 
-def test_no_display_says_so_and_falls_back_to_a_video(tmp_path, monkeypatch):
+def test_no_display_says_so_and_falls_back_to_a_video(tmp_path, monkeypatch, need_tool):
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     monkeypatch.chdir(tmp_path)
     assert not has_display()
     r = CliRunner().invoke(app, ["view", "d1n", "--seconds", "0.3"])
     out = _one_line(r.output)
-    if r.exit_code == 2 and "no offscreen OpenGL backend" in out:
-        pytest.skip(out)
+    need_tool("offscreen-gl", not (r.exit_code == 2 and "no offscreen OpenGL backend" in out), out)
     assert r.exit_code == 0, r.output
     assert "no display" in out and "running offscreen, writing view_d1n.gif" in out
     from PIL import Image
@@ -101,7 +100,7 @@ def _gif_ms(im) -> int:
     return total
 
 
-def test_view_as_the_readme_writes_it_walks_offscreen_at_real_time(walker, tmp_path, monkeypatch):
+def test_view_as_the_readme_writes_it_walks_offscreen_at_real_time(walker, tmp_path, monkeypatch, need_tool):
     """`dogger view --design D --policy DIR` (the README's form): offscreen it walks forward by default
     and says so, and the GIF lasts exactly the simulated seconds."""
     import re
@@ -114,8 +113,7 @@ def test_view_as_the_readme_writes_it_walks_offscreen_at_real_time(walker, tmp_p
     monkeypatch.chdir(tmp_path)
     r = CliRunner().invoke(app, ["view", "--design", "d1n", "--policy", str(work / "bundle"), "--seconds", "4"])
     out = _one_line(r.output)
-    if r.exit_code == 2 and "no offscreen OpenGL backend" in out:
-        pytest.skip(out)
+    need_tool("offscreen-gl", not (r.exit_code == 2 and "no offscreen OpenGL backend" in out), out)
     assert r.exit_code == 0, r.output
     assert "walking forward at vx 0.50 m/s (the offscreen default" in out
     moved = float(re.search(r"moved ([+-][0-9.]+) m in x", out).group(1))

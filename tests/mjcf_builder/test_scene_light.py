@@ -42,7 +42,7 @@ def _shadow_effects(scene) -> dict[float, float] | str:
     return {float(k): v for k, v in json.loads(run.stdout).items()}
 
 
-def test_the_light_and_its_shadow_follow_the_robot(tmp_path):
+def test_the_light_and_its_shadow_follow_the_robot(tmp_path, need_tool):
     from geometry import Design
     from mjcf_builder.writer import write_model_dir
 
@@ -57,8 +57,7 @@ def test_the_light_and_its_shadow_follow_the_robot(tmp_path):
     mujoco.mj_forward(model, data)
     assert data.light_xpos[0] - start == pytest.approx([3.0, 0.0, 0.0], abs=1e-9)
     effects = _shadow_effects(tmp_path / "m" / "scene.xml")
-    if isinstance(effects, str):
-        pytest.skip(f"no offscreen OpenGL backend: {effects}")
+    need_tool("offscreen-gl", not isinstance(effects, str), f"no offscreen OpenGL backend: {effects}")
     assert effects[0.0] > 1.0  # the shadow is visible at the origin
     for x in (1.0, 3.0, 10.0):  # a fixed light's shadow box ends about 0.6 m from the origin (0.1 there)
         assert effects[x] == pytest.approx(effects[0.0], rel=0.1), x

@@ -51,12 +51,17 @@ def test_meshes_are_package_paths_that_resolve_and_mujoco_refuses_them(package):
     robot = yourdfpy.URDF.load(str(package / "dogger.urdf"), build_scene_graph=True, load_meshes=True)
     assert robot.validate(), robot.errors
     assert len(robot.scene.geometry) >= 9  # every package:// mesh was found and read
-    if shutil.which("check_urdf"):  # urdfdom (liburdfdom-tools), where installed
-        run = subprocess.run(["check_urdf", str(package / "dogger.urdf")], capture_output=True, text=True)
-        assert run.returncode == 0 and "Successfully Parsed XML" in run.stdout, run.stderr
     mujoco = pytest.importorskip("mujoco")
     with pytest.raises(ValueError, match="package:/"):  # as the README says: MuJoCo cannot load it
         mujoco.MjModel.from_xml_path(str(package / "dogger.urdf"))
+
+
+def test_urdfdom_parses_the_package_urdf(package, need_tool):
+    """urdfdom's check_urdf, the parser ROS's robot_state_publisher uses, reads the package's URDF."""
+    exe = need_tool("check_urdf", shutil.which("check_urdf"), "Debian: apt-get install -y liburdfdom-tools")
+    run = subprocess.run([exe, str(package / "dogger.urdf")], capture_output=True, text=True)
+    assert run.returncode == 0 and "Successfully Parsed XML" in run.stdout, run.stderr
+    assert "root Link: torso has 4 child(ren)" in run.stdout, run.stdout
 
 
 def test_readme_is_true_for_the_package(package):

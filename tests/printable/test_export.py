@@ -320,11 +320,14 @@ def test_export_help_shows_the_print_table():
 
 
 SLICER = shutil.which("prusa-slicer")
-needs_slicer = pytest.mark.skipif(SLICER is None, reason="prusa-slicer is not installed (.ci/run installs it "
-                                                         "from Debian)")
 
 
-@needs_slicer
+@pytest.fixture
+def needs_slicer(need_tool):
+    need_tool("prusa-slicer", SLICER, "Debian: apt-get install -y prusa-slicer (.ci/run installs it)")
+
+
+@pytest.mark.usefixtures("needs_slicer")
 def test_parts_sliced_with_the_profile_the_manifest_names(exported, tmp_path):
     """As a user runs it: `prusa-slicer --export-gcode --load <the part's profile> <part>.stl` for d1*, and
     `prusa-slicer --export-gcode <part>.3mf` (nothing else) for a random design: every part's filament
@@ -347,7 +350,7 @@ def test_parts_sliced_with_the_profile_the_manifest_names(exported, tmp_path):
     assert wheel["profile"] == "prusaslicer_PLA_solid_support.ini"
 
 
-@needs_slicer
+@pytest.mark.usefixtures("needs_slicer")
 def test_support_need_is_what_prusaslicer_supports(exported, tmp_path):
     """Every part of d1* sliced with automatic supports forced on: PrusaSlicer supports exactly the
     parts the manifest says need support, and the foot pad too once its layers are 0.3 mm (its 45°
@@ -381,7 +384,7 @@ def test_support_need_is_what_prusaslicer_supports(exported, tmp_path):
     assert read_gcode(gcode).support_grams(1.21) > 0.01
 
 
-@needs_slicer
+@pytest.mark.usefixtures("needs_slicer")
 def test_plates_slice_with_nothing_else_and_keep_their_layout(exported):
     """`prusa-slicer --export-gcode plates/<plate>.3mf`, nothing else: exit 0 (the 3MF has its bed,
     nozzle, filament and settings), every extrusion of the parts on the footprints the manifest gives

@@ -262,11 +262,9 @@ def _chromium() -> str | None:
     return None
 
 
-def test_the_report_loads_in_headless_chromium(smoke_study, tmp_path):
-    exe = _chromium()
-    if exe is None:
-        pytest.skip("chromium is not installed (Debian: apt-get install -y chromium); the report's PNGs "
-                    "are still checked by test_smoke_study_runs_every_stage_and_writes_every_output")
+def test_the_report_loads_in_headless_chromium(smoke_study, tmp_path, need_tool):
+    exe = need_tool("chromium", _chromium(), "Debian: apt-get install -y chromium; the report's PNGs are still "
+                    "checked by test_smoke_study_runs_every_stage_and_writes_every_output")
     index = smoke_study["dir"] / "report" / "index.html"
     imgs = images_of(index)
     for src in imgs:

@@ -27,11 +27,10 @@ def test_a_backend_that_does_not_exist_is_reported_not_raised(tmp_path, monkeypa
     assert not (tmp_path / "out.png").exists()
 
 
-def test_frames_are_tiled_into_one_png(tmp_path, monkeypatch):
+def test_frames_are_tiled_into_one_png(tmp_path, monkeypatch, need_tool):
     monkeypatch.delenv("MUJOCO_GL", raising=False)
     backend, errors = render_all(job(tmp_path), tmp_path / "job.json", timeout_s=120)
-    if backend is None:
-        pytest.skip(f"no offscreen OpenGL backend works here: {errors}")
+    need_tool("offscreen-gl", backend, f"no offscreen OpenGL backend works here: {errors}")
     from PIL import Image
 
     with Image.open(tmp_path / "out.png") as im:
