@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 import numpy as np
 
 from codesign.env.bank import build_bank
 from codesign.env.config import EnvConfig
-from codesign.env.quadruped import QuadrupedEnv
-from codesign.rollout import run_episode
+from codesign.rollout import episode_env, run_episode
 from geometry.design import Design
 from robot.energy import P_SYSTEM_W
 from robot.measure import DEFAULT_ENERGY, figures
@@ -31,11 +29,6 @@ def checkpoint_file(policy: Path) -> Path:
     return found[-1]
 
 
-def eval_env(designs: list[Design], config: EnvConfig | None = None) -> QuadrupedEnv:
-    cfg = dataclasses.replace(config or EnvConfig(), domain_randomisation=False)
-    return QuadrupedEnv(cfg, bank=build_bank(cfg, designs=designs, randomise_torso=False))
-
-
 def evaluate_policy(policy: Path, designs: list[Design], *, speed: float = 0.5, seconds: float = 20.0,
                     seed: int = 0, backend: str = "jax") -> list[dict]:
     from codesign.bundle import check_policy_designs, training_env
@@ -44,11 +37,12 @@ def evaluate_policy(policy: Path, designs: list[Design], *, speed: float = 0.5, 
     check_policy_designs(policy, designs)  # designs of another space than the policy's: refused, one line
     trained = training_env(policy)
     fn = load_policy(checkpoint_file(policy))
-    env = eval_env(designs, EnvConfig(backend=backend, design_space=trained.design_space,
-                                      design_space_sha256=trained.design_space_sha256))
+    cfg = EnvConfig(backend=backend, design_space=trained.design_space,
+                    design_space_sha256=trained.design_space_sha256, domain_randomisation=False)
+    env, rows = episode_env(cfg, build_bank(cfg, designs=designs, randomise_torso=False))
     steps = int(round(seconds / env.dt))
     commands = np.tile([speed, 0.0, 0.0], (steps, 1))
-    ep = run_episode(env, fn, commands, seed=seed)
+    ep = run_episode(env, fn, commands, seed=seed, rows=rows)
     settle = steps // 4  # skip the first quarter: accelerating from standing
     rows = []
     for i, d in enumerate(designs):

@@ -46,6 +46,22 @@ class Episode:
     power_terms: dict = dataclasses.field(default_factory=dict)  # copper, emf, copper_mean, emf_mean
 
 
+_ENVS: dict[tuple[str, int], QuadrupedEnv] = {}
+
+
+def episode_env(config, bank) -> tuple[QuadrupedEnv, dict]:
+    """(env, rows) to run `bank`'s designs with `run_episode(env, policy, commands, rows=rows)`.
+
+    One env per env config and bank size in this process: a later bank of that size (other designs,
+    another policy, another task of the same config) reuses its compiled episode (see `_episode_fn`).
+    """
+    key = (repr(config), int(bank.size))
+    if key not in _ENVS:
+        _ENVS[key] = QuadrupedEnv(config, bank=bank)
+    env = _ENVS[key]
+    return env, env.rows_of(bank)
+
+
 def run_episode(env: QuadrupedEnv, policy: Callable[[jax.Array], jax.Array], commands: np.ndarray, *,
                 seed: int = 0, rows: dict | None = None) -> Episode:
     """Run `len(commands)` control steps for bank entries `rows` (default: the env's whole bank).
@@ -56,7 +72,8 @@ def run_episode(env: QuadrupedEnv, policy: Callable[[jax.Array], jax.Array], com
     # MJWarp's contact pool is shared by the envs of one call: one device (codesign/env/backend.py)
     devices = 1 if getattr(env, "backend", "jax") == "warp" else _devices_for(len(rows["bank_index"]))
     fn = _episode_fn(env, policy, devices)
-    out = jax.device_get(fn(rows, jnp.asarray(commands, dtype=jnp.float32), jax.random.PRNGKey(seed)))
+    out = jax.device_get(fn(rows, jnp.asarray(commands, dtype=jnp.float32), jax.random.PRNGKey(seed),
+                            policy_args(policy)))
     done = np.asarray(out["done"]).T > 0
     power, xy = np.asarray(out["power"]).T, np.transpose(np.asarray(out["xy"]), (1, 0, 2))
     finite = (np.isfinite(power).all(axis=1) & np.isfinite(np.asarray(out["power_mean"])).all(axis=0)
@@ -70,7 +87,12 @@ def run_episode(env: QuadrupedEnv, policy: Callable[[jax.Array], jax.Array], com
     )
 
 
-_CACHE: dict[tuple[int, int, int], Callable] = {}
+_CACHE: dict[tuple, Callable] = {}
+
+
+def policy_args(policy: Callable):
+    """What `_episode_fn`'s program takes as its last argument for `policy` (see there)."""
+    return policy.args if getattr(policy, "structure", None) is not None else ()
 
 
 def _devices_for(batch: int) -> int:
@@ -80,18 +102,29 @@ def _devices_for(batch: int) -> int:
 
 
 def _episode_fn(env: QuadrupedEnv, policy: Callable, devices: int = 1) -> Callable:
-    """The jitted episode for (env, policy) on the first `devices` local devices, compiled once per
-    batch size and episode length."""
-    key = (id(env), id(policy), devices)
+    """The jitted episode `(rows, commands, key, args)` for (env, policy) on the first `devices` local
+    devices, compiled once per batch size and episode length.
+
+    A `codesign.ppo.export.Policy` with a `structure` is applied as `policy.apply(args, obs)` with its
+    `args` (parameters, normaliser) passed in: one program serves every policy of that architecture on
+    this env. Any other callable is closed over (`args` is then `()`), one program per policy.
+    """
+    structure = getattr(policy, "structure", None)
+    key = (id(env), ("shared", structure) if structure is not None else id(policy), devices)
     if key in _CACHE:
         return _CACHE[key]
+    if structure is not None:
+        apply = policy.apply
+    else:
+        def apply(_args, obs):
+            return policy(obs)
     reset = jax.vmap(env.reset_from, in_axes=(None, 0))  # the same key for every design: CRN
     loops = connect_ids(env.model)
     widest = jax.vmap(lambda eq, xpos, xmat: jnp.max(connect_gaps(jnp, loops, eq, xpos, xmat)))
 
-    def one_step(state, command):
+    def one_step(args, state, command):
         state = state.replace(info=state.info.replace(command=jnp.broadcast_to(command, state.info.command.shape)))
-        nxt = jax.vmap(env.step)(state, policy(state.obs))
+        nxt = jax.vmap(env.step)(state, apply(args, state.obs))
         data = nxt.pipeline_state
         out = {
             "vx": nxt.metrics["forward_velocity"],
@@ -109,8 +142,8 @@ def _episode_fn(env: QuadrupedEnv, policy: Callable, devices: int = 1) -> Callab
         }
         return nxt, out
 
-    def episode(rows, commands, key):
-        _, out = jax.lax.scan(one_step, reset(key, rows), commands)
+    def episode(rows, commands, key, args):
+        _, out = jax.lax.scan(lambda state, command: one_step(args, state, command), reset(key, rows), commands)
         return out
 
     if devices > 1:  # designs split over the devices (rows and outputs' design axis), the rest copied
@@ -118,6 +151,7 @@ def _episode_fn(env: QuadrupedEnv, policy: Callable, devices: int = 1) -> Callab
 
         from codesign.ppo.parallel import AXIS, make_mesh, shard_map
 
-        episode = shard_map(episode, make_mesh(devices), in_specs=(P(AXIS), P(), P()), out_specs=P(None, AXIS))
+        episode = shard_map(episode, make_mesh(devices), in_specs=(P(AXIS), P(), P(), P()),
+                            out_specs=P(None, AXIS))
     _CACHE[key] = jax.jit(episode)
     return _CACHE[key]

@@ -16,9 +16,10 @@ all float32, where the policy is::
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Hashable
 
 import jax
 import jax.numpy as jnp
@@ -35,19 +36,45 @@ class ExportError(ValueError):
     """The policy cannot be exported in the bundle format."""
 
 
+@dataclasses.dataclass(frozen=True, eq=False)
+class Policy:
+    """A deterministic, jit-able ``obs (..., n) -> tanh(loc) (..., action_size)``.
+
+    ``apply(args, obs)`` is one function for every policy of one ``structure`` (network kind, sizes,
+    activation, normalisation) and ``args`` holds what differs (parameters, normaliser). A compiled
+    program that takes ``args`` as an argument (``codesign.rollout``) so serves every policy of that
+    architecture, and its XLA program is the same from one process to the next (the persistent
+    compilation cache finds it), where weights closed over as constants make a new program per policy.
+    """
+
+    apply: Callable[[Any, jax.Array], jax.Array]
+    args: Any
+    structure: Hashable | None  # None: a custom network, shared by nothing
+
+    def __call__(self, obs: jax.Array) -> jax.Array:
+        return self.apply(self.args, obs)
+
+
 def make_policy(
     networks: PPONetworks, policy_params: Any, normalizer: NormalizerState, config: PPOConfig
-) -> Callable[[jax.Array], jax.Array]:
-    """Deterministic, jit-able ``obs (..., n) -> tanh(loc) (..., action_size)``."""
+) -> Policy:
+    """The deterministic policy of `networks` with these parameters and normaliser."""
+    normalize_obs, min_std = bool(config.normalize_observations), config.network.min_std
 
-    def policy(obs: jax.Array) -> jax.Array:
+    def apply(args: Any, obs: jax.Array) -> jax.Array:
+        params, norm = args
         x = jnp.asarray(obs, jnp.float32)
-        if config.normalize_observations:
-            x = normalize(normalizer, x)
-        loc, _ = distribution.loc_and_scale(networks.policy_apply(policy_params, x), config.network.min_std)
+        if normalize_obs:
+            x = normalize(norm, x)
+        loc, _ = distribution.loc_and_scale(networks.policy_apply(params, x), min_std)
         return distribution.mode(loc)
 
-    return policy
+    structure = None
+    if networks.kind == "mlp":  # the default factory: its functions follow from the config alone
+        shapes = tuple((tuple(map(str, path)), tuple(leaf.shape))
+                       for path, leaf in jax.tree_util.tree_leaves_with_path(policy_params))
+        structure = ("mlp", shapes, networks.config, normalize_obs)
+    return Policy(apply=apply, args=(policy_params, normalizer), structure=structure)
 
 
 def _normalizer_from(saved: dict[str, Any]) -> NormalizerState:
@@ -104,9 +131,7 @@ def policy_arrays(source: Any) -> dict[str, Any]:
     }
 
 
-def load_policy(
-    path: str | os.PathLike[str], network_factory: NetworkFactory | None = None
-) -> Callable[[jax.Array], jax.Array]:
+def load_policy(path: str | os.PathLike[str], network_factory: NetworkFactory | None = None) -> Policy:
     """A deterministic, jit-able policy ``obs -> action`` from a checkpoint file.
 
     Args:

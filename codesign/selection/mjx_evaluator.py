@@ -69,13 +69,14 @@ class MjxEvaluator:
 
     def _env_for(self, designs: np.ndarray):
         from codesign.env.bank import build_bank
-        from codesign.env.quadruped import QuadrupedEnv
+        from codesign.rollout import episode_env
 
         bank = build_bank(self.config, designs=designs, randomise_torso=False)
         if self._env is None or self._size != len(designs):  # one compile per batch size
-            self._env, self._size = QuadrupedEnv(self.config, bank=bank), len(designs)
+            self._size = len(designs)
             self.compiled_sizes.append(len(designs))
-        return self._env, self._env.rows_of(bank)
+        self._env, rows = episode_env(self.config, bank)  # shared by the evaluators of one env config
+        return self._env, rows
 
     def _padded(self, designs: np.ndarray) -> np.ndarray:
         return pad_rows(designs, max(len(designs), self._reserved, self._size or 0)) if self.pad else designs

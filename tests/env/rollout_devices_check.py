@@ -25,7 +25,7 @@ commands = jnp.asarray(task.commands(0)[:steps], jnp.float32)
 out = {}
 for devices in (1, 2):
     fn = rollout._episode_fn(env, evaluator.policy, devices)
-    res = jax.device_get(fn(rows, commands, jax.random.PRNGKey(0)))
+    res = jax.device_get(fn(rows, commands, jax.random.PRNGKey(0), rollout.policy_args(evaluator.policy)))
     out[devices] = {k: np.asarray(res[k]).tolist() for k in ("xy", "power", "done")}
 print(json.dumps({"local_devices": jax.local_device_count(), "devices_for": [rollout._devices_for(b) for b in (4, 3, 20)],
                   "one": out[1], "two": out[2]}))
