@@ -143,7 +143,8 @@ def step_fn(backend: str):
     if check_name(backend) == "jax":
         from codesign.env import physics
 
-        return lambda m, d: physics.step(m, d)  # looked up when traced (bench/step_variants.py swaps it)
+        # looked up when traced (bench/step_variants.py swaps it); traced once per process (physics.py)
+        return lambda m, d: physics.traced_once(physics.step)(m, d)
     with contextlib.redirect_stdout(io.StringIO()):
         from mujoco import mjx
     return mjx.step

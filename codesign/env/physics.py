@@ -12,17 +12,37 @@ below `opt.tolerance`, 1e-8) is not taken, so the result is the same or closer t
 `tests/env/test_physics.py` checks it against `mjx.step`.
 
 Written here because MJX has no option for a fixed-count solver without the loop.
+
+`traced_once(fn)` is `fn` under its own `jax.jit`, one per function object in this process. The env
+calls its physics step and its reset's `mjx.forward` through it: every program that contains them (the
+training step, its evaluation, each evaluator's episode) then reuses their traced jaxpr instead of
+running MJX's Python again. MJX's model code is most of a program's tracing; with it traced once, a
+second program of the env traces and lowers in about 2 s instead of 16 s on a CPU core (measured
+with `jax.jit(...).lower` of reset+step, 4 envs). XLA inlines the call; the results are bit for bit
+those of the plain function (tests/env/test_physics.py).
 """
 
 from __future__ import annotations
 
 import contextlib
 import io
+from typing import Callable
 
+import jax
 import mujoco
 
 with contextlib.redirect_stdout(io.StringIO()):  # mjx prints "Failed to import warp" on stdout
     from mujoco import mjx
+
+
+_TRACED_ONCE: dict[Callable, Callable] = {}
+
+
+def traced_once(fn: Callable) -> Callable:
+    """`jax.jit(fn)`, made once per function object (see the module docstring)."""
+    if fn not in _TRACED_ONCE:
+        _TRACED_ONCE[fn] = jax.jit(fn)
+    return _TRACED_ONCE[fn]
 
 
 def step(m: mjx.Model, d: mjx.Data) -> mjx.Data:

@@ -22,6 +22,7 @@ with contextlib.redirect_stdout(io.StringIO()):  # mjx prints "Failed to import 
     from mujoco import mjx
 
 from codesign.env import backend as backend_lib
+from codesign.env import physics
 from codesign.env.bank import DesignBank, build_bank
 from codesign.env.config import EnvConfig
 from codesign.env.rewards import REWARDS, Quantities
@@ -162,7 +163,7 @@ class QuadrupedEnv:
         model["tendon_lengthspring"] = self._spring_lengths(design, k_spring)
         mx = self._mx.tree_replace(model)
         data = (mjx.make_data(mx) if self._data0 is None else self._data0).replace(qpos=row["home"])
-        data = mjx.forward(mx, data)
+        data = (physics.traced_once(mjx.forward) if self.backend == "jax" else mjx.forward)(mx, data)
         command = self.sample_command(k_cmd)
         standing = row["standing"]
         zero_action = jnp.zeros(12)
