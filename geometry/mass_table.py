@@ -161,16 +161,131 @@ _ALL_PARTS_FIELDS = ("holes.", "print.", "materials.", "linkage.", "legs.thigh_l
                      "legs.foot_length")
 
 
+def _changes(spec: RobotSpec) -> list[str]:
+    """The `section.key` numbers `spec` holds other than the packaged file's: its overrides that set
+    another value than the file's (one that sets the file's own value changes nothing), and the
+    numbers a batch spec holds per design."""
+    from geometry.spec import spec_fields
+
+    fields = spec_fields()
+    out = [path for path, value in spec.overrides if fields.get(path) != value]
+    return out + list(spec.per_design)
+
+
 def parts_changed(spec: RobotSpec) -> frozenset[str]:
     """Part kinds whose solids `spec.overrides` (a design space's drives) may change: the table, fitted
-    on the packaged spec, does not hold for them (`geometry.parts.batch_parts` builds them in CAD)."""
+    on the packaged spec, does not hold for them (`geometry.parts.batch_parts` takes them from the
+    driven table, `DRIVEN_PARTS`, or builds them in CAD)."""
     out: set[str] = set()
-    for path, _ in spec.overrides:
+    for path in _changes(spec):
         if path.startswith(_ALL_PARTS_FIELDS):
             return frozenset(KINDS)
         if path.startswith("parts."):
             out.add(path.split(".")[1])
     return frozenset(out)
+
+
+# Parts whose solid is a function of one spec number and of nothing a design sets: the spec number
+# (`section.key`, file units). Their moments are polynomials in it too (the pad is a revolved section
+# whose corners move linearly with its radius: mass quadratic, second moments quartic), so the driven
+# table (`data/driven_mass_table.npz`, same DEGREE and SAMPLES) holds them exactly to rounding over
+# the bounds of the shipped design spaces that drive it.
+# A driven part has no design parameter (its catalogue entry's `parameter` is None).
+DRIVEN_PARTS: dict[str, str] = {"foot_pad": "parts.foot_pad.radius"}
+DRIVEN_RESOURCE = "data/driven_mass_table.npz"
+
+
+def driven_domains() -> dict[str, tuple[float, float]]:
+    """The domain of each driven part's table: from the lowest to the highest bound of the parameters
+    of the shipped design spaces (geometry/spaces) that drive its spec number."""
+    from geometry.space import packaged_space, packaged_spaces
+
+    out: dict[str, tuple[float, float]] = {}
+    for kind, path in DRIVEN_PARTS.items():
+        bounds = [(p.low, p.high) for name in packaged_spaces() for p in packaged_space(name).parameters
+                  if any(d.target == path and d.kind == "set" for d in p.drives)]
+        if bounds:
+            out[kind] = (min(b[0] for b in bounds), max(b[1] for b in bounds))
+    return out
+
+
+def tabulate_driven(spec: RobotSpec) -> MassTable:
+    """Build each driven part at SAMPLES values of its spec number over `driven_domains()` and fit the
+    polynomials (needs cadquery); `spec` is the packaged spec the values are set in."""
+    from geometry.spec import parse_spec, _default_text
+
+    domains, solid_coef, core_coef, worst = {}, {}, {}, 0.0
+    for kind, (lo, hi) in driven_domains().items():
+        domains[kind] = (lo, hi)
+        xs = lo + (hi - lo) * (1 - np.cos(np.linspace(0, np.pi, SAMPLES))) / 2
+        rows = [_cad_moments(kind, 0.0, parse_spec(_default_text(), overrides={DRIVEN_PARTS[kind]: float(x)}))
+                for x in xs]
+        t = (2.0 * xs - (lo + hi)) / (hi - lo)
+        for coefs, samples in ((solid_coef, np.array([r[0] for r in rows])),
+                               (core_coef, np.array([r[1] for r in rows]))):
+            coef = np.polynomial.polynomial.polyfit(t, samples, DEGREE)
+            fit = np.polynomial.polynomial.polyval(t, coef).T
+            worst = max(worst, float((np.abs(fit - samples) / _group_scale(samples)).max()))
+            coefs[kind] = coef.T.copy()
+    ps = spec.print_settings
+    return MassTable(spec.sha256, ps.wall_mm, ps.top_bottom_mm, domains, solid_coef, core_coef, worst)
+
+
+@functools.cache
+def driven_table() -> MassTable:
+    """The shipped driven table; refused if it was made for another robot spec or other domains."""
+    spec = default_spec()
+    try:
+        data = resources.files("geometry").joinpath(DRIVEN_RESOURCE).read_bytes()
+    except FileNotFoundError:
+        raise SpecError(f"geometry/{DRIVEN_RESOURCE} is missing: run `python -m geometry.mass_table --driven`") from None
+    table = MassTable.from_bytes(data)
+    if table.spec_sha256 != spec.sha256:
+        raise SpecError(f"geometry/{DRIVEN_RESOURCE} was made for another robot spec "
+                        f"({table.spec_sha256[:12]} != {spec.sha256[:12]}): run `python -m geometry.mass_table --driven`")
+    if table.domains != driven_domains():
+        raise SpecError(f"geometry/{DRIVEN_RESOURCE} covers {table.domains}, the shipped design spaces drive "
+                        f"{driven_domains()}: run `python -m geometry.mass_table --driven`")
+    return table
+
+
+def driven_values(kind: str, spec: RobotSpec) -> np.ndarray | None:
+    """The spec number a driven part is built from, when it is the only change of `spec` that touches
+    the part (scalar, or (N,) for a batch spec); None when the driven table does not describe it."""
+    path = DRIVEN_PARTS.get(kind)
+    if path is None:
+        return None
+    touching = {p for p in _changes(spec) if p.startswith(_ALL_PARTS_FIELDS) or p.startswith(f"parts.{kind}.")}
+    if touching - {path}:
+        return None
+    return np.asarray(spec.parts_mm[kind][path.split(".")[2]], dtype=np.float64)
+
+
+def changed_raw(kind: str, x, spec: RobotSpec, table: MassTable | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Unit-density packed (solid, core) moments (..., 10) of a part `parts_changed(spec)` names, at
+    parameter values x (x's shape): a driven part from the driven table at its spec number (rows at the
+    file's own value from the packaged table, so they are the nominal part exactly), else from its CAD
+    solid (cached; imports cadquery). A batch spec's part outside the driven table is refused."""
+    from geometry.spec import spec_fields
+
+    table = table or default_table()
+    x = np.asarray(x, dtype=np.float64)
+    values = driven_values(kind, spec)
+    if values is not None:
+        lo, hi = driven_table().domains[kind]
+        v = np.broadcast_to(values, x.shape)
+        nominal = v == spec_fields()[DRIVEN_PARTS[kind]]
+        if np.all((v >= lo) & (v <= hi) | nominal):
+            base = table.raw(kind, x)
+            driven = driven_table().raw(kind, np.clip(v, lo, hi))
+            return tuple(np.where(nominal[..., None], b, d) for b, d in zip(base, driven))  # type: ignore[return-value]
+    if spec.per_design:
+        raise SpecError(f"part {kind}: a batch spec holds {', '.join(spec.per_design)} per design, and no table "
+                        f"describes this part over them (driven parts: {DRIVEN_PARTS}, over {driven_domains()})")
+    rows = [overridden_moments(kind, float(xi), spec) for xi in np.atleast_1d(x).ravel()]
+    solid = np.array([r[0] for r in rows]).reshape(x.shape + (10,))
+    core = np.array([r[1] for r in rows]).reshape(x.shape + (10,))
+    return solid, core
 
 
 _CAD_PRINTED: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
@@ -188,7 +303,12 @@ def overridden_moments(kind: str, x: float, spec: RobotSpec) -> tuple[np.ndarray
 def cad_printed(kind: str, x: float, spec: RobotSpec):
     """Printed (mass, first, second) of one part from its CAD solid under `spec`: what the table gives
     for the packaged spec, for a spec whose overrides change the part."""
-    solid, core = overridden_moments(kind, x, spec)
+    return printed_of(kind, *overridden_moments(kind, x, spec), spec)
+
+
+def printed_of(kind: str, solid: np.ndarray, core: np.ndarray, spec: RobotSpec):
+    """Printed (mass, first, second) from unit-density packed solid and core moments (`MassTable.printed`'s
+    arithmetic)."""
     density = spec.materials[spec.parts_mm[kind]["material"]]
     return _unpack(density * (solid - (1.0 - spec.print_settings.infill) * core))
 
@@ -211,8 +331,23 @@ def default_table() -> MassTable:
 
 
 def main() -> None:
-    """Regenerate the shipped table from CAD: `python -m geometry.mass_table [--check]`."""
+    """Regenerate the shipped table from CAD: `python -m geometry.mass_table [--check]`; with `--driven`
+    the driven table (DRIVEN_PARTS) alone."""
     spec = default_spec()
+    if "--driven" in sys.argv:
+        driven = tabulate_driven(spec)
+        out = Path(__file__).parent / DRIVEN_RESOURCE
+        if "--check" in sys.argv:
+            shipped = MassTable.from_bytes(out.read_bytes())
+            same = shipped.spec_sha256 == driven.spec_sha256 and shipped.domains == driven.domains and all(
+                np.allclose(shipped.solid_coef[k], driven.solid_coef[k], rtol=1e-9, atol=1e-15) for k in driven.domains)
+            print("driven mass table up to date" if same else "driven mass table is stale")
+            raise SystemExit(0 if same else 1)
+        tmp = out.with_suffix(".tmp")
+        tmp.write_bytes(driven.to_bytes())
+        tmp.replace(out)
+        print(f"wrote {out} ({driven.domains}, max fit residual {driven.max_fit_residual:.2e})")
+        return
     table = tabulate(spec)
     path = Path(__file__).parent / TABLE_RESOURCE
     if "--check" in sys.argv:

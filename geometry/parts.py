@@ -17,7 +17,7 @@ import numpy as np
 from geometry.catalogue import CATALOGUE, KINDS, PartKind, cad_value, parameter_of, parts_for
 from geometry.design import Design
 from geometry.kinematics import LegLengths, frame_points
-from geometry.mass_table import MassTable, cad_printed, default_table, overridden_moments, parts_changed
+from geometry.mass_table import MassTable, changed_raw, default_table, parts_changed, printed_of
 from geometry.massprops import Moments, occ_moments, printed_moments
 from geometry.spec import PrintSettings, RobotSpec, default_spec
 
@@ -62,7 +62,9 @@ class BatchParts:
 
 def batch_parts(designs: np.ndarray, spec: RobotSpec | None = None,
                 table: MassTable | None = None) -> BatchParts:
-    """Parts of N designs from the mass table; designs is (N, 5) in Design.as_vector order."""
+    """Parts of N designs from the mass table; designs is (N, 5) in Design.as_vector order. A part the
+    spec's overrides (or a batch spec's per-design numbers) change comes from the driven table or CAD
+    (`geometry.mass_table.changed_raw`)."""
     spec = spec or default_spec()
     table = table or default_table()
     d = np.atleast_2d(np.asarray(designs, dtype=np.float64))
@@ -78,8 +80,7 @@ def batch_parts(designs: np.ndarray, spec: RobotSpec | None = None,
         # domain's low end and then zeroed, so no extrapolated number leaks out.
         lo, _ = table.domains[kind.name]
         if kind.name in changed:
-            rows = [cad_printed(kind.name, float(v), spec) for v in np.where(has, x, lo)]
-            m, f, s = (np.array([r[i] for r in rows]) for i in range(3))
+            m, f, s = printed_of(kind.name, *changed_raw(kind.name, np.where(has, x, lo), spec, table), spec)
         else:
             m, f, s = table.printed(kind.name, np.where(has, x, lo), spec)
         w = has.astype(np.float64)
@@ -117,7 +118,7 @@ def leg_parts(design: Design, spec: RobotSpec | None = None, *, with_solids: boo
         x = parameter_of(kind, design)
         moments = Moments(float(batch.mass[kind.name][0]), batch.first[kind.name][0],
                           batch.second[kind.name][0])
-        solid_unit = (overridden_moments(kind.name, x, spec) if kind.name in changed else table.raw(kind.name, x))[0]
+        solid_unit = (changed_raw(kind.name, x, spec) if kind.name in changed else table.raw(kind.name, x))[0]
         density = spec.materials[spec.parts_mm[kind.name]["material"]]
         out[kind.name] = Part(kind, x, 4 * kind.per_leg, spec.parts_mm[kind.name]["material"],
                               {n: v for n, v in frames[kind.name].items()}, moments,

@@ -323,6 +323,37 @@ class DesignSpace:
             out[:, CORE_FIELDS.index(p.core_field)] = v[:, i]
         return out
 
+    def quantities(self, vectors) -> np.ndarray:
+        """Space vectors (B, dimension) as the five thesis quantities (B, 5) [λ1, λ2, λ3, ø, o], for any
+        space: a quantity the space does not drive stays at the nominal robot's value. What the other
+        parameters set is `spec_values`. (`core_vectors` is this for spaces that drive nothing else.)"""
+        v = np.asarray(vectors, dtype=np.float64).reshape(-1, self.dimension)
+        if self.is_default:
+            return v
+        out = np.tile(np.array([CORE_DEFAULTS[f] for f in CORE_FIELDS]), (len(v), 1))
+        for i, p in enumerate(self.parameters):
+            if p.core_field is not None:
+                out[:, CORE_FIELDS.index(p.core_field)] = v[:, i]
+        return out
+
+    def spec_values(self, vectors) -> dict[str, np.ndarray]:
+        """The robot-spec numbers (`section.key` -> (B,), file units) that space vectors (B, dimension)
+        set beyond the five thesis quantities: `Design.spec_overrides` of each row, where a parameter at
+        its off value leaves the spec file's own number."""
+        from geometry.spec import spec_fields
+
+        v = np.asarray(vectors, dtype=np.float64).reshape(-1, self.dimension)
+        out: dict[str, np.ndarray] = {}
+        for i, p in enumerate(self.parameters):
+            x = v[:, i]
+            for d in p.drives:
+                if d.target in _CORE_BY_TARGET:
+                    continue
+                file = spec_fields()[d.target]
+                value = x * file if d.kind == "scale" else x.copy()
+                out[d.target] = np.where(x == p.off, file, value) if p.off is not None else value
+        return out
+
     def feasible(self, vectors) -> np.ndarray:
         """Boolean mask: which space vectors (..., dimension) satisfy every constraint."""
         v = np.asarray(vectors, dtype=np.float64)

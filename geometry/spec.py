@@ -96,6 +96,9 @@ class RobotSpec:
     # `section.key` numbers a design's space set over the file's (sorted; empty for the file itself):
     # `sha256` stays the file's, and the mass table is not used for the parts these change.
     overrides: tuple[tuple[str, float], ...] = ()
+    # `section.key` numbers held per design (a batch spec, `batched_spec`): the attributes behind them
+    # are (N,) arrays, one value per design of the batch; empty for the spec of one design.
+    per_design: tuple[str, ...] = ()
 
     @property
     def armature(self) -> float:
@@ -316,6 +319,49 @@ def spec_fields() -> dict[str, float]:
 @functools.cache
 def _spec_with(overrides: tuple[tuple[str, float], ...]) -> RobotSpec:
     return parse_spec(_default_text(), overrides=dict(overrides))
+
+
+# Spec numbers a batch of designs may hold one value each of (`batched_spec`): `section.key` -> the
+# RobotSpec attribute (SI: the file's mm times MM) or, for a part dimension, its key under `parts_mm`
+# (mm, as the file). `mjcf_builder.params.model_params` reads them per design; every other number is
+# one for the whole batch.
+PER_DESIGN_FIELDS: dict[str, tuple[str, ...]] = {
+    "body.hip_x": ("hip_x",),
+    "body.hip_y": ("hip_y",),
+    "legs.foot_radius": ("foot_radius",),
+    "parts.foot_pad.radius": ("parts_mm", "foot_pad", "radius"),
+}
+_PER_DESIGN_POSITIVE = ("legs.foot_radius", "parts.foot_pad.radius")  # parse_spec's _positive, and the pad
+
+
+def batched_spec(values: dict[str, np.ndarray]) -> RobotSpec:
+    """The packaged spec with some numbers held per design: `values` maps `section.key` (one of
+    PER_DESIGN_FIELDS) to one value per design (N,), in the file's units. Each design's numbers are
+    what `spec_with({path: value})` gives it, computed the same way (the file's mm times MM)."""
+    base = default_spec()
+    if not values:
+        return base
+    arrays = {k: np.asarray(v, dtype=np.float64) for k, v in values.items()}
+    sizes = {a.shape for a in arrays.values()}
+    if len(sizes) != 1 or len(next(iter(sizes))) != 1:
+        raise SpecError(f"per-design spec numbers must be (N,) arrays of one N, got shapes "
+                        f"{ {k: a.shape for k, a in arrays.items()} }")
+    changes: dict[str, object] = {}
+    parts = {k: dict(v) for k, v in base.parts_mm.items()}
+    for path, a in sorted(arrays.items()):
+        if path not in PER_DESIGN_FIELDS:
+            raise SpecError(f"robot spec: {path} cannot be held per design; per-design numbers: "
+                            f"{', '.join(PER_DESIGN_FIELDS)}")
+        if not np.all(np.isfinite(a)):
+            raise SpecError(f"robot spec: {path} per design must be finite numbers")
+        if path in _PER_DESIGN_POSITIVE and not np.all(a > 0):
+            raise SpecError(f"robot spec: {path} = {float(a.min())!r} must be positive")
+        where = PER_DESIGN_FIELDS[path]
+        if where[0] == "parts_mm":
+            parts[where[1]][where[2]] = a
+        else:
+            changes[where[0]] = a * MM
+    return dataclasses.replace(base, parts_mm=parts, per_design=tuple(sorted(arrays)), **changes)
 
 
 def spec_with(overrides: dict[str, float]) -> RobotSpec:

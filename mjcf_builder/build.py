@@ -128,7 +128,7 @@ def _leg(spec_m: mujoco.MjSpec, torso, leg: str, p: ModelParams, spec: RobotSpec
     _hinge(foot, names.joint(leg, "ankle"), None, spec, False, p)
     _visual_capsule(foot, f"{leg}_foot_visual", p, link_rgba, collide)
     foot.add_geom(name=names.foot_geom(leg), type=mujoco.mjtGeom.mjGEOM_SPHERE,
-                  size=[spec.foot_radius, 0, 0], pos=p.geom_pos[names.foot_geom(leg)][0].tolist(),
+                  size=[float(p.sphere_size[names.foot_geom(leg)][0]), 0, 0], pos=p.geom_pos[names.foot_geom(leg)][0].tolist(),
                   contype=1, conaffinity=0, condim=3, friction=list(FOOT_FRICTION), group=3,
                   solref=list(FOOT_SOLREF), solimp=list(FOOT_SOLIMP),
                   rgba=[0.1, 0.1, 0.1, 1])

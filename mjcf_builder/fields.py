@@ -6,6 +6,11 @@ compiles: `tests/mjcf_builder/test_fields.py` compares them field by field. Expl
 computes from positions and masses at qpos0 are recomputed per design with MuJoCo's own
 `mj_setConst`, so nothing is re-implemented and nothing drifts.
 
+Designs of a space whose parameters drive robot-spec numbers beyond λ1, λ2, λ3, ø, o (the second
+space's hip spacing and foot radius) are batched through a batch spec holding those numbers per design
+(`geometry.spec.batched_spec`, PER_DESIGN_FIELDS): `model_params` then gives each row what the design's
+own spec gives `build`. A space driving any other spec number is refused (`unbatched`).
+
 Fields that differ between compiled designs but are *not* returned, and why:
 - `bvh_aabb`: bounding volumes of the compiler's mid-phase; MJX does not read them, and with
   feet-only contacts against a plane C MuJoCo does not use them either.
@@ -18,7 +23,10 @@ import functools
 import mujoco
 import numpy as np
 
-from geometry.design import Design
+from geometry.design import CORE_TARGETS, THESIS, Design
+from geometry.errors import DesignError
+from geometry.space import DesignSpace, load_space
+from geometry.spec import PER_DESIGN_FIELDS, batched_spec
 from mjcf_builder import names
 from mjcf_builder.build import compile_model
 from mjcf_builder.params import ModelParams, TorsoRandomisation, check_payload, model_params
@@ -73,6 +81,11 @@ def explicit_fields(m: mujoco.MjModel, p: ModelParams) -> dict[str, np.ndarray]:
         out["geom_size"][:, g] = size
         out["geom_rbound"][:, g] = half + radius  # capsule along z
         out["geom_aabb"][:, g] = np.stack([np.zeros(n)] * 3 + [radius, radius, half + radius], axis=1)
+    for name, radius in p.sphere_size.items():  # the feet's contact spheres
+        g = m.geom(name).id
+        out["geom_size"][:, g, 0] = radius
+        out["geom_rbound"][:, g] = radius
+        out["geom_aabb"][:, g] = np.stack([np.zeros(n)] * 3 + [radius] * 3, axis=1)
     for name, pos in p.site_pos.items():
         out["site_pos"][:, m.site(name).id] = pos
     for name, (a1, a2) in p.connect.items():
@@ -93,9 +106,72 @@ def explicit_fields(m: mujoco.MjModel, p: ModelParams) -> dict[str, np.ndarray]:
     return out
 
 
-def design_fields(designs, *, payload_kg: float = 0.0,
-                  torso: "TorsoRandomisation | None" = None) -> tuple[dict[str, np.ndarray], dict[str, int]]:
-    """Batched model fields for designs (N, 5) or a list of `Design`.
+def unbatched(space: DesignSpace) -> list[str]:
+    """One line per parameter of `space` that drives a robot-spec number the batched fields cannot hold
+    per design (empty: every design of the space batches). A number outside PER_DESIGN_FIELDS, or a
+    driven part's dimension outside the driven mass table's range, cannot."""
+    from geometry.mass_table import DRIVEN_PARTS, driven_table
+    from geometry.spec import spec_fields
+
+    out = []
+    driven = {path: kind for kind, path in DRIVEN_PARTS.items()}
+    for p in space.parameters:
+        for d in p.drives:
+            if d.target in CORE_TARGETS:
+                continue
+            if d.target not in PER_DESIGN_FIELDS:
+                out.append(f"design space {space.name} ({space.file}): parameter {p.name} drives spec field "
+                           f"{d.target}, which the batched model fields cannot vary per design (they vary "
+                           f"λ1, λ2, λ3, ø, o and {', '.join(PER_DESIGN_FIELDS)})")
+            elif d.target in driven:
+                k = spec_fields()[d.target] if d.kind == "scale" else 1.0
+                lo, hi = p.low * k, p.high * k
+                t_lo, t_hi = driven_table().domains[driven[d.target]]
+                if lo < t_lo or hi > t_hi:
+                    out.append(f"design space {space.name} ({space.file}): parameter {p.name} drives spec field "
+                               f"{d.target} over {lo:g} to {hi:g}; the driven mass table holds the "
+                               f"{driven[d.target]} over {t_lo:g} to {t_hi:g} only (geometry.mass_table.DRIVEN_PARTS)")
+    return out
+
+
+def _batch(designs, space: DesignSpace | str | None):
+    """(N, 5) thesis quantities and the spec to build them on (None: the packaged spec) of `designs`:
+    (N, 5) thesis vectors, `Design`s of one space, or (N, dimension) vectors of `space`."""
+    if space is None and len(designs) and all(isinstance(d, Design) for d in designs):
+        spaces = {d.space for d in designs}
+        if len(spaces) > 1:
+            raise DesignError(f"designs of {len(spaces)} design spaces in one batch: "
+                              f"{', '.join(sorted(x.name for x in spaces))}")
+        space = spaces.pop()
+        rows = [d.space_vector() for d in designs]
+    else:
+        rows = designs
+    space = THESIS if space is None else load_space(space)
+    if any(isinstance(d, Design) for d in rows):
+        raise DesignError("give Designs alone, or vectors with their space")
+    arr = np.array(rows, dtype=np.float64)
+    if space == THESIS:
+        if arr.ndim != 2 or arr.shape[1] != 5:
+            raise ValueError(f"designs must have shape (N, 5), got {arr.shape}")
+        for row in arr:  # the same refusals as Design (ranges, NaN)
+            Design.from_vector(row.tolist())
+        return arr, None
+    if arr.ndim != 2 or arr.shape[1] != space.dimension:
+        raise ValueError(f"designs of design space {space.name} must have shape (N, {space.dimension}), "
+                         f"got {arr.shape}")
+    refused = unbatched(space)
+    if refused:
+        raise DesignError(refused[0])
+    for row in arr:  # ranges, NaN, constraints
+        Design.from_vector(row.tolist(), space)
+    values = space.spec_values(arr)
+    return space.quantities(arr), (batched_spec(values) if values else None)
+
+
+def design_fields(designs, *, payload_kg: float = 0.0, torso: "TorsoRandomisation | None" = None,
+                  space: DesignSpace | str | None = None) -> tuple[dict[str, np.ndarray], dict[str, int]]:
+    """Batched model fields for designs (N, 5), a list of `Design` (of one space), or (N, dimension)
+    vectors of `space`.
 
     Returns (fields, in_axes): fields maps MjModel field names to arrays with a leading axis of N;
     in_axes maps the same names to 0. With an mjx.Model `mx`:
@@ -105,12 +181,8 @@ def design_fields(designs, *, payload_kg: float = 0.0,
     (domain randomisation that changes the derived constants, so it belongs here).
     """
     payload_kg = check_payload(payload_kg)
-    arr = np.array([d.as_vector() if isinstance(d, Design) else d for d in designs], dtype=np.float64)
-    if arr.ndim != 2 or arr.shape[1] != 5:
-        raise ValueError(f"designs must have shape (N, 5), got {arr.shape}")
-    for row in arr:  # the same refusals as Design (ranges, NaN)
-        Design.from_vector(row.tolist())
-    p = model_params(arr, payload_kg=payload_kg, torso=torso)
+    arr, spec = _batch(designs, space)
+    p = model_params(arr, spec, payload_kg=payload_kg, torso=torso)
     m = _copy(nominal_model(payload_kg))
     data = mujoco.MjData(m)
     out = explicit_fields(m, p)

@@ -52,6 +52,7 @@ class ModelParams:
     body_quat: dict[str, np.ndarray]  # leg body -> (N, 4): its frame in the home pose (hinge turned by ref)
 
     home_ctrl: np.ndarray  # (N, 12) the `home` keyframe's controls (build and design_fields both write these)
+    sphere_size: dict[str, np.ndarray]  # sphere geom -> (N,) radius: the feet's contact spheres
 
     @property
     def home_torque(self) -> np.ndarray:
@@ -201,7 +202,8 @@ def body_moments(bp: BatchParts, spec: RobotSpec | None = None, payload_kg: floa
     torso_items = [_box(i.mass_kg, i.size_m, i.pos_m, n) for i in spec.masses if i.body == "torso"]
     for leg in names.LEGS:  # items on the torso at each hip axis (the abduction motors)
         sx, sy = names.LEG_SIGNS[leg]
-        axis = np.array([sx * spec.hip_x, sy * spec.hip_y, spec.hip_z])
+        # (3,), or (N, 3) for a batch spec holding the hip spacing per design (geometry.spec.batched_spec)
+        axis = np.stack(np.broadcast_arrays(sx * spec.hip_x, sy * spec.hip_y, spec.hip_z), axis=-1)
         torso_items += [_box(i.mass_kg, i.size_m, axis + np.array([sx, sy, 1.0]) * i.pos_m, n)
                         for i in spec.masses if i.body == "torso_at_hips"]
     out = {names.TORSO: _add(*torso_items)}
@@ -235,7 +237,9 @@ def model_params(designs: np.ndarray, spec: RobotSpec | None = None, payload_kg:
                  torso: TorsoRandomisation | None = None,
                  weighed_kg: Mapping[str, float] | None = None) -> ModelParams:
     """Every design-dependent model quantity for designs of shape (N, 5); `weighed_kg` puts the
-    scale's masses of the printed parts in (`weighed_parts`)."""
+    scale's masses of the printed parts in (`weighed_parts`). `spec` may be a batch spec
+    (`geometry.spec.batched_spec`) holding the hip spacing and foot radius per design: each row is then
+    what that design's own spec gives."""
     spec = spec or default_spec()
     bp = batch_parts(designs, spec)
     if weighed_kg:
@@ -291,8 +295,10 @@ def model_params(designs: np.ndarray, spec: RobotSpec | None = None, payload_kg:
     lift = np.zeros((n, 12))
     lift[:, 1::3], lift[:, 2::3] = d1[:, None], d2[:, None]
     home_ctrl = standing + lift + (static + feedforward) / np.tile(spec.kp(), 4)
+    radius = np.asarray(spec.foot_radius, dtype=np.float64) + np.zeros(n)
+    spheres = {names.foot_geom(leg): radius for leg in names.LEGS}
     return ModelParams(n, body_pos, inertial, geom_pos, geom_size, site_pos, connect, spring, home,
-                       pose.hip_height - spec.hip_z, standing, static, feedforward, body_quat, home_ctrl)
+                       pose.hip_height - spec.hip_z, standing, static, feedforward, body_quat, home_ctrl, spheres)
 
 
 # The feet's static sink into the floor (soft contact of the TPU pad plus loop compliance) that the

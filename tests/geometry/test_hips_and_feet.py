@@ -74,9 +74,16 @@ def test_the_space_frees_three_dimensions_the_thesis_fixed():
     from mjcf_builder.build import build
 
     assert build(Design.named("d1n", SPACE)).to_xml() == build(Design.named("d1n")).to_xml()
-    assert not SPACE.core_only  # the batched fields take the five thesis quantities only
+    assert not SPACE.core_only  # its designs are more than the five thesis quantities: no five-number form
     with pytest.raises(Exception, match=r"hip_x, hip_y, foot_radius drive robot-spec fields beyond"):
         SPACE.core_vectors(np.array([SPACE.nominal]))
+    v = np.array([SPACE.nominal, [0.8, 0.9, 1.1, 0.0, 3.0, 200.0, 61.0, 16.0]])
+    assert SPACE.quantities(v).tolist() == [[1, 1, 1, 0, 0], [0.8, 0.9, 1.1, 0.0, 3.0]]
+    values = SPACE.spec_values(v)
+    assert {k: a.tolist() for k, a in values.items()} == {
+        "body.hip_x": [185, 200], "body.hip_y": [75, 61], "legs.foot_radius": [20, 16],
+        "parts.foot_pad.radius": [20, 16]}
+    assert Design.from_vector(v[1], SPACE).spec_overrides() == {k: a[1] for k, a in values.items()}
 
 
 def test_the_constraint_keeps_the_legs_clear_at_every_corner_and_a_seeded_sample():
@@ -138,11 +145,32 @@ def test_the_foot_pad_is_built_in_cad_at_its_radius_and_prints():
         assert isinstance(mesh, trimesh.Trimesh)
         assert max(mesh.extents) == pytest.approx(2 * rf, abs=0.05)
         assert fits_bed("foot_pad", np.sort(mesh.extents)[::-1], spec).ok
-        table = leg_parts(d)["foot_pad"]  # the model's mass: from CAD for this spec, not the nominal table
+        table = leg_parts(d)["foot_pad"]  # the model's mass: the driven table's at this radius
         assert table.moments.mass == pytest.approx(pad.moments.mass, rel=1e-9)
         masses[rf] = table.moments.mass
     nominal = leg_parts(Design.named("d1n"))["foot_pad"].moments.mass
     assert masses[15.0] < nominal < masses[25.0]
+
+
+def test_the_driven_table_holds_the_pad_exactly_between_its_samples():
+    """The pad's moments from the driven table (what model builds and batched fields use) are its CAD
+    solid's at radii between the fit's samples; at the file's 20 mm they are the packaged table's."""
+    pytest.importorskip("cadquery")
+    from geometry.mass_table import _cad_moments, _group_scale, changed_raw, default_table, driven_table
+    from geometry.spec import spec_with
+
+    assert driven_table().domains == {"foot_pad": (SPACE["foot_radius"].low, SPACE["foot_radius"].high)}
+    for rf in (15.7, 22.9):
+        spec = spec_with({"parts.foot_pad.radius": rf})
+        cad = _cad_moments("foot_pad", 0.0, spec)
+        table = changed_raw("foot_pad", np.zeros(1), spec)
+        for want, got in zip(cad, table):
+            assert np.abs(got[0] - want).max() / _group_scale(want[None]).min() < 1e-9
+    packaged = default_table().raw("foot_pad", np.zeros(1))[0]
+    at_file = changed_raw("foot_pad", np.zeros(1), spec_with({"parts.foot_pad.radius": 20.0, "body.hip_x": 190.0}))
+    assert np.array_equal(at_file[0], packaged)  # the file's own radius: the packaged table's pad, exactly
+    assert not np.array_equal(changed_raw("foot_pad", np.zeros(1), spec_with({"parts.foot_pad.radius": 21.0}))[0],
+                              packaged)
 
 
 def test_a_corner_design_exports_print_files_recording_its_space(tmp_path):
