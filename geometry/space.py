@@ -57,6 +57,11 @@ _CORE_BY_TARGET = {c[1]: c for c in CORE}
 
 _NAME = re.compile(r"[a-z][a-z0-9_]*\Z")
 _SPACE_KEYS = {"space", "parameters", "constraints", "designs"}
+# How the policy observes a design (`[space] observation`): "box", each value mapped by the sampling box
+# to (value - box_low) / (box_high - box_low), so the box's corners are 0 and 1 (an off value below
+# the bounds is the box's low edge: ø = 0 observes 0, ø = 5 mm 0.1); "raw", the values in their units.
+OBSERVATIONS = ("box", "raw")
+DEFAULT_OBSERVATION = "box"
 _PARAMETER_KEYS = ("name", "symbol", "unit", "low", "high", "nominal", "resolution", "off", "off_label",
                    "removes", "drives", "format", "description")
 _REQUIRED = ("name", "symbol", "unit", "low", "high", "nominal", "drives")
@@ -227,6 +232,7 @@ class DesignSpace:
     designs: tuple[tuple[str, tuple[float, ...]], ...]
     sha256: str
     checks: tuple[str, ...] = ()  # what loading verified, for `dogger space show`
+    observation: str = DEFAULT_OBSERVATION  # how the policy observes a design (OBSERVATIONS)
 
     def __eq__(self, other: object) -> bool:
         return isinstance(other, DesignSpace) and other.sha256 == self.sha256
@@ -296,6 +302,12 @@ class DesignSpace:
     def normalise(self, vectors) -> np.ndarray:
         """Space vectors mapped to [0, 1] over the sampling box."""
         return (np.asarray(vectors, dtype=np.float64) - self.box_low) / (self.box_high - self.box_low)
+
+    def observe(self, vectors) -> np.ndarray:
+        """The policy's design observation of space vectors (..., dimension), float64: `normalise`d by
+        the sampling box ("box"), or the values as they are ("raw"); see OBSERVATIONS."""
+        v = np.asarray(vectors, dtype=np.float64)
+        return self.normalise(v) if self.observation == "box" else v
 
     def snap(self, vectors) -> np.ndarray:
         """Points of the sampling box (..., dimension) onto the allowed set (off gaps, grids)."""
@@ -381,7 +393,8 @@ class DesignSpace:
         lines = [f"design space {self.name} ({self.file}), sha256 {self.sha256}"]
         if self.description:
             lines.append(self.description)
-        lines.append(f"vector: [{', '.join(self.symbols.values())}]")
+        lines.append(f"vector: [{', '.join(self.symbols.values())}]; the policy observes it "
+                     f"{_OBSERVATION_TEXT[self.observation]}")
         for p in self.parameters:
             off = f"; {p.show(p.off)} = {p.off_label}" + (f" (no {', '.join(p.removes)})" if p.removes else "") \
                 if p.off is not None else ""
@@ -691,14 +704,22 @@ def _value_range(c: Constraint, space_params: Mapping[str, Parameter]) -> tuple[
     return lo, hi
 
 
+_OBSERVATION_TEXT = {"box": "normalised by the sampling box ((value - box low) / (box high - box low))",
+                     "raw": "in raw units"}
+
+
 def canonical(name: str, parameters: Iterable[Parameter], constraints: Iterable[Constraint],
-              designs: Iterable[tuple[str, tuple[float, ...]]]) -> str:
-    """The canonical JSON text the space's sha256 is taken over."""
-    return json.dumps({"format": "dogger-design-space/1", "name": name,
-                       "parameters": [p.to_dict() for p in parameters],
-                       "constraints": [c.to_dict() for c in constraints],
-                       "designs": {n: list(v) for n, v in designs}},
-                      sort_keys=True, ensure_ascii=False, separators=(",", ":"))
+              designs: Iterable[tuple[str, tuple[float, ...]]], observation: str = "raw") -> str:
+    """The canonical JSON text the space's sha256 is taken over. `observation` enters it unless it is
+    "raw": before the key existed every policy observed raw values, so spaces recorded then keep their
+    sha256 (the thesis's among them)."""
+    content = {"format": "dogger-design-space/1", "name": name,
+               "parameters": [p.to_dict() for p in parameters],
+               "constraints": [c.to_dict() for c in constraints],
+               "designs": {n: list(v) for n, v in designs}}
+    if observation != "raw":
+        content["observation"] = observation
+    return json.dumps(content, sort_keys=True, ensure_ascii=False, separators=(",", ":"))
 
 
 def parse_space(text: str, *, file: str = "<space>") -> DesignSpace:
@@ -716,9 +737,13 @@ def parse_space(text: str, *, file: str = "<space>") -> DesignSpace:
     head = raw.get("space")
     if not isinstance(head, dict) or not isinstance(head.get("name"), str):
         raise refuse('[space] must give name = "<name>"')
-    extra = sorted(set(head) - {"name", "description"})
+    extra = sorted(set(head) - {"name", "description", "observation"})
     if extra:
-        raise refuse(f"[space]: unknown key(s) {', '.join(extra)}; keys: name, description")
+        raise refuse(f"[space]: unknown key(s) {', '.join(extra)}; keys: name, description, observation")
+    observation = head.get("observation", DEFAULT_OBSERVATION)
+    if observation not in OBSERVATIONS:
+        raise refuse(f"[space] observation = {observation!r}; allowed: {', '.join(repr(o) for o in OBSERVATIONS)} "
+                     "(how the policy observes a design: by the sampling box, or in raw units)")
     sname = head["name"]
     if not _NAME.match(sname):
         raise refuse(f"[space] name {sname!r} must be a lower-case identifier (a-z, 0-9, _; a letter first)")
@@ -795,6 +820,8 @@ def parse_space(text: str, *, file: str = "<space>") -> DesignSpace:
         designs.append((dname, vec))
     if designs:
         checks.append(f"named designs inside the space: {', '.join(n for n, _ in designs)}")
-    digest = hashlib.sha256(canonical(sname, params_t, constraints, designs).encode()).hexdigest()
+    checks.append(f"the policy observes a design {_OBSERVATION_TEXT[observation]}")
+    digest = hashlib.sha256(canonical(sname, params_t, constraints, designs, observation).encode()).hexdigest()
     return DesignSpace(name=sname, description=description.strip(), file=file, parameters=params_t,
+                       observation=observation,
                        constraints=constraints, designs=tuple(designs), sha256=digest, checks=tuple(checks))

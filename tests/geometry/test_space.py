@@ -69,6 +69,31 @@ def test_space_hash_is_of_the_content_not_the_layout():
             s.name, s.parameters, s.constraints, s.designs).encode()).hexdigest()
 
 
+def test_the_design_observation_is_declared_by_the_space_and_hashed():
+    thesis, second = default_space(), load_space("hips_and_feet")
+    assert (thesis.observation, second.observation) == ("raw", "box")
+    v = np.array([[0.86, 1.02, 1.28, 33.0, 6.0], [1.0, 1.0, 1.0, 0.0, 0.0]])
+    assert thesis.observe(v).tobytes() == v.tobytes()  # the shipped policy's raw values, unchanged
+    # box: (value - box low) / (box high - box low); ø's box starts at its off value 0
+    corners = np.array(list(__import__("itertools").product(*zip(second.box_low, second.box_high))))
+    seen = second.observe(corners)
+    assert seen.min() == 0.0 and seen.max() == 1.0 and set(np.unique(seen)) == {0.0, 1.0}
+    nominal = second.observe(np.array(second.nominal))
+    assert nominal.tolist() == [0.5, 0.5, 0.5, 0.0, 0.0, 0.5, 0.5, 0.5]
+    assert second.observe(np.array([1.0, 1.0, 1.0, 5.0, 2.5, 150.0, 90.0, 15.0]))[3:].tolist() == \
+        [0.1, 0.25, 0.0, 1.0, 0.0]
+    # "raw" is left out of the hash (spaces recorded before the key keep their sha256), "box" is in it
+    unkeyed = THESIS_TEXT.replace('observation = "raw"\n', "")
+    assert parse_space(unkeyed, file="a.toml").observation == "box"
+    assert parse_space(unkeyed, file="a.toml").sha256 != thesis.sha256
+    assert parse_space(unkeyed.replace('name = "thesis"', 'name = "thesis"\nobservation = "raw"'),
+                       file="b.toml").sha256 == thesis.sha256
+    assert "observes it in raw units" in thesis.describe() and "normalised by the sampling box" in second.describe()
+    assert refusal(THESIS_TEXT.replace('observation = "raw"', 'observation = "scaled"')) == (
+        "spaces/bad.toml: [space] observation = 'scaled'; allowed: 'box', 'raw' (how the policy observes a "
+        "design: by the sampling box, or in raw units)")
+
+
 def test_design_carries_the_default_space_and_keeps_equality_hash_and_pickles():
     d = Design.named("d1star")
     assert d.space is default_space() and d.extra == ()
