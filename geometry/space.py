@@ -335,6 +335,32 @@ class DesignSpace:
             out[:, CORE_FIELDS.index(p.core_field)] = v[:, i]
         return out
 
+    def evaluated_vectors(self, vectors) -> np.ndarray:
+        """What the selection's evaluators take of space vectors (B, dimension): the five thesis
+        quantities (B, 5) of a space whose parameters drive only those (`core_vectors`; the thesis's
+        vectors as they are), else the space's vectors themselves (the MJX evaluator builds those over
+        its policy's space). `from_evaluated` is the inverse."""
+        v = np.asarray(vectors, dtype=np.float64)
+        return self.core_vectors(v) if self.core_only else v
+
+    def from_evaluated(self, rows) -> np.ndarray:
+        """Space vectors (B, dimension) of rows as `evaluated_vectors` gives them; a row whose
+        quantities this space does not drive are off the nominal robot's is refused."""
+        v = np.asarray(rows, dtype=np.float64)
+        width = 5 if self.core_only else self.dimension
+        if v.ndim != 2 or v.shape[1] != width:
+            raise DesignError(f"designs of design space {self.name} are given as (B, {width}) "
+                              f"{'[λ1, λ2, λ3, ø, o]' if width == 5 else self.vector_text()} rows, got shape {v.shape}")
+        if self.is_default or not self.core_only:
+            return v
+        driven = [CORE_FIELDS.index(p.core_field) for p in self.parameters]
+        for j, field in enumerate(CORE_FIELDS):
+            if j not in driven and np.any(v[:, j] != CORE_DEFAULTS[field]):
+                raise DesignError(f"{field} is fixed at {CORE_DEFAULTS[field]:g} in design space {self.name} (no "
+                                  f"parameter of it drives this), got {v[v[:, j] != CORE_DEFAULTS[field], j][0]:g}",
+                                  field=field)
+        return v[:, driven]
+
     def quantities(self, vectors) -> np.ndarray:
         """Space vectors (B, dimension) as the five thesis quantities (B, 5) [λ1, λ2, λ3, ø, o], for any
         space: a quantity the space does not drive stays at the nominal robot's value. What the other

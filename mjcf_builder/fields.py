@@ -134,9 +134,10 @@ def unbatched(space: DesignSpace) -> list[str]:
     return out
 
 
-def _batch(designs, space: DesignSpace | str | None):
+def batch_of(designs, space: DesignSpace | str | None, *, validate: bool = True):
     """(N, 5) thesis quantities and the spec to build them on (None: the packaged spec) of `designs`:
-    (N, 5) thesis vectors, `Design`s of one space, or (N, dimension) vectors of `space`."""
+    (N, 5) thesis vectors, `Design`s of one space, or (N, dimension) vectors of `space`; `validate`
+    checks every row as a `Design` of its space would be."""
     if space is None and len(designs) and all(isinstance(d, Design) for d in designs):
         spaces = {d.space for d in designs}
         if len(spaces) > 1:
@@ -153,7 +154,7 @@ def _batch(designs, space: DesignSpace | str | None):
     if space == THESIS:
         if arr.ndim != 2 or arr.shape[1] != 5:
             raise ValueError(f"designs must have shape (N, 5), got {arr.shape}")
-        for row in arr:  # the same refusals as Design (ranges, NaN)
+        for row in arr if validate else ():  # the same refusals as Design (ranges, NaN)
             Design.from_vector(row.tolist())
         return arr, None
     if arr.ndim != 2 or arr.shape[1] != space.dimension:
@@ -162,7 +163,7 @@ def _batch(designs, space: DesignSpace | str | None):
     refused = unbatched(space)
     if refused:
         raise DesignError(refused[0])
-    for row in arr:  # ranges, NaN, constraints
+    for row in arr if validate else ():  # ranges, NaN, constraints
         Design.from_vector(row.tolist(), space)
     values = space.spec_values(arr)
     return space.quantities(arr), (batched_spec(values) if values else None)
@@ -181,7 +182,7 @@ def design_fields(designs, *, payload_kg: float = 0.0, torso: "TorsoRandomisatio
     (domain randomisation that changes the derived constants, so it belongs here).
     """
     payload_kg = check_payload(payload_kg)
-    arr, spec = _batch(designs, space)
+    arr, spec = batch_of(designs, space)
     p = model_params(arr, spec, payload_kg=payload_kg, torso=torso)
     m = _copy(nominal_model(payload_kg))
     data = mujoco.MjData(m)

@@ -17,6 +17,10 @@ name                  size  content
 ``prev_action``       12    the policy's previous action (after tanh, before scaling)
 ====================  ====  ===================================================================
 
+A policy trained on another design space than the thesis's has one design entry per parameter of that
+space, observed as the space's `observation` says (`geometry.space.DesignSpace.observe`; `layout_for`);
+the robot runtime runs the thesis's layout.
+
 The policy sees a history of 15 such steps, newest first, flattened to 540 inputs. Actuator order
 everywhere: legs FL, FR, RL, RR; per leg (hip_abduction, hip_pitch, knee_motor); index = 3*leg + joint.
 At a reset the history is filled with the first step (`fill_history`); training must do the same.
@@ -130,6 +134,12 @@ class ObsLayout:
 DEFAULT_LAYOUT = ObsLayout()
 
 
+def layout_for(design_size: int) -> ObsLayout:
+    """The layout of a policy whose design observation has `design_size` entries (one per parameter of
+    its design space; the thesis's 5 give DEFAULT_LAYOUT)."""
+    return ObsLayout(sizes=(int(design_size),) + _SIZES[1:])
+
+
 def gravity_in_body(xp: Any, quat_wxyz: Any) -> Any:
     """World gravity direction (0, 0, -1) expressed in the body frame.
 
@@ -159,14 +169,17 @@ def step_observation(
     joint_pos: Any,
     standing_pose: Any,
     prev_action: Any,
+    layout: ObsLayout = DEFAULT_LAYOUT,
 ) -> Any:
-    """One step of the observation, shape (..., 36), in `DEFAULT_LAYOUT` order.
+    """One step of the observation, shape (..., 36), in `DEFAULT_LAYOUT` order (another `layout`: its
+    design block's size, `layout_for`).
 
     Leading (batch) dimensions broadcast: a single design (5,) may go with a batch of joint states.
 
     Args:
       xp: numpy or jax.numpy.
-      design: (..., 5) [λ1, λ2, λ3, ø mm, o mm].
+      design: (..., 5) [λ1, λ2, λ3, ø mm, o mm] (the design observation of the policy's design space:
+        `geometry.space.DesignSpace.observe`, raw for the thesis's).
       command: (..., 3) vx, vy, yaw rate.
       gravity: (..., 3) gravity in the body frame (`gravity_in_body`).
       yaw_rate: (...) body gyro z, rad/s.
@@ -182,7 +195,7 @@ def step_observation(
         xp.asarray(joint_pos) - xp.asarray(standing_pose),
         xp.asarray(prev_action),
     ]
-    for part, size, name in zip(parts, _SIZES, _NAMES):
+    for part, size, name in zip(parts, layout.sizes, layout.names):
         if part.shape[-1:] != (size,):
             raise ValueError(f"observation block {name} must end in size {size}, got shape {part.shape}")
     batch = np.broadcast_shapes(*(p.shape[:-1] for p in parts))

@@ -18,7 +18,7 @@ from codesign.env.config import EnvConfig
 from geometry.design import BOX_HIGH, BOX_LOW, THESIS, Design, snap_wheel_diameter
 from geometry.errors import DesignSpaceError
 from geometry.space import DesignSpace
-from mjcf_builder.fields import design_fields
+from mjcf_builder.fields import batch_of, design_fields
 from mjcf_builder.params import TorsoRandomisation, model_params
 
 
@@ -26,15 +26,22 @@ from mjcf_builder.params import TorsoRandomisation, model_params
 class DesignBank:
     """Host arrays, one row per bank entry."""
 
-    designs: np.ndarray  # (B, 5)
+    designs: np.ndarray  # (B, 5) the five thesis quantities [λ1, λ2, λ3, ø, o] (the spring's physics)
     fields: dict[str, np.ndarray]  # MjModel field -> (B, ...)
     home_qpos: np.ndarray  # (B, nq)
     standing: np.ndarray  # (B, 12) standing motor targets
     height: np.ndarray  # (B,) torso height standing
+    # (B, dimension) the designs over the env's design space, its order and units (what the policy's
+    # design observation is made of, `DesignSpace.observe`); None: `designs` (the thesis's space)
+    values: np.ndarray | None = None
 
     @property
     def size(self) -> int:
         return len(self.designs)
+
+    @property
+    def space_values(self) -> np.ndarray:
+        return self.designs if self.values is None else self.values
 
 
 def sample_designs(n: int, rng: np.random.Generator, space: DesignSpace | None = None) -> np.ndarray:
@@ -68,26 +75,56 @@ def torso_randomisation(n: int, config: EnvConfig, rng: np.random.Generator) -> 
                               rng.uniform(*config.torso_inertia_scale, size=n), com)
 
 
+def space_rows(designs, space: DesignSpace) -> np.ndarray:
+    """`designs` given to an env of `space` as (B, dimension) vectors of it: `Design`s of it, or arrays
+    as the evaluators give them (`DesignSpace.evaluated_vectors`: the five thesis quantities (B, 5) of a
+    space whose parameters drive only those, else the space's own vectors)."""
+    for x in designs:
+        if isinstance(x, Design) and x.space != space:
+            raise DesignSpaceError(
+                f"design {x.label()} is of design space {x.space.name} ({x.space.file}), but this env draws "
+                f"from design space {space.name} ({space.file})")
+    if len(designs) and all(isinstance(x, Design) for x in designs):
+        return np.array([x.space_vector() for x in designs], dtype=np.float64)
+    return space.from_evaluated(np.array(designs, dtype=np.float64))
+
+
 def build_bank(config: EnvConfig, *, seed: int = 0, designs: np.ndarray | None = None,
                randomise_torso: bool | None = None) -> DesignBank:
     """A bank of `config.design_bank_size` random designs of `config.space`, or exactly `designs`
-    (evaluation: `Design`s of that space, or its five-number thesis vectors)."""
+    (evaluation: `Design`s of that space, or its vectors as the evaluators take them)."""
     rng = np.random.default_rng(seed)
     space = config.space
-    if designs is None and config.fixed_design:
-        d = np.tile(np.asarray(config.fixed_design, dtype=np.float64), (config.design_bank_size, 1))
-        d = core_vectors(d, space)
-    elif designs is None:
-        d = core_vectors(sample_designs(config.design_bank_size, rng, space), space)
+    if space == THESIS:  # the thesis's rows, as before design spaces existed
+        if designs is None and config.fixed_design:
+            d = np.tile(np.asarray(config.fixed_design, dtype=np.float64), (config.design_bank_size, 1))
+        elif designs is None:
+            d = sample_designs(config.design_bank_size, rng, space)
+        else:
+            space_rows(designs, space)  # refuses Designs of another space
+            d = np.array([x.as_vector() if isinstance(x, Design) else x for x in designs], dtype=np.float64)
+        values = None
+        fields_of = d
     else:
-        for x in designs:
-            if isinstance(x, Design) and x.space != space:
-                raise DesignSpaceError(
-                    f"design {x.label()} is of design space {x.space.name} ({x.space.file}), but this env draws "
-                    f"from design space {space.name} ({space.file})")
-        d = np.array([x.as_vector() if isinstance(x, Design) else x for x in designs], dtype=np.float64)
+        if designs is None and config.fixed_design:
+            values = np.tile(np.asarray(config.fixed_design, dtype=np.float64), (config.design_bank_size, 1))
+        elif designs is None:
+            values = sample_designs(config.design_bank_size, rng, space)
+        else:
+            values = space_rows(designs, space)
+        d = space.quantities(values)
+        fields_of = values
     use_dr = config.domain_randomisation if randomise_torso is None else randomise_torso
     torso = torso_randomisation(len(d), dataclasses.replace(config, domain_randomisation=use_dr), rng)
-    fields, _ = design_fields(d, payload_kg=config.payload_kg, torso=torso)
-    params = model_params(d, payload_kg=config.payload_kg, torso=torso)
-    return DesignBank(d, fields, fields["key_qpos"][:, 0].copy(), params.standing_motor, params.home_height)
+    fields, _ = design_fields(fields_of, payload_kg=config.payload_kg, torso=torso,
+                              space=None if values is None else space)
+    standing, height = fields_standing(fields_of, config, torso, None if values is None else space)
+    return DesignBank(d, fields, fields["key_qpos"][:, 0].copy(), standing, height, values)
+
+
+def fields_standing(rows: np.ndarray, config: EnvConfig, torso, space: DesignSpace | None):
+    """(standing motor targets (B, 12), standing torso height (B,)) of the rows, as their fields have them."""
+
+    core, spec = batch_of(rows, space, validate=False)  # design_fields validated them
+    params = model_params(core, spec, payload_kg=config.payload_kg, torso=torso)
+    return params.standing_motor, params.home_height

@@ -68,11 +68,13 @@ class EnvConfig:
     domain_randomisation: bool = True
     # Designs: a bank of designs drawn uniformly from the design space's box; each reset draws one (see
     # bank.py). The space: a shipped name or a .toml file (geometry/spaces, docs/design_spaces.md); its
-    # sha256, when given (the trainer writes it into the run's config.toml), must match the file's.
+    # sha256, when given (the trainer writes it into the run's config.toml), must match the file's. Its
+    # parameters may drive the spec numbers the batched model fields vary per design
+    # (mjcf_builder.fields.unbatched); the policy observes its designs as its `observation` says.
     design_space: str = "thesis"
     design_space_sha256: str = ""
     design_bank_size: int = 16384
-    # A specialised policy (thesis Sec. IV-D2) trains on one design: its five numbers here.
+    # A specialised policy (thesis Sec. IV-D2) trains on one design: its values over the space here.
     fixed_design: tuple[float, ...] = ()
     payload_kg: float = 0.0
     # Physics backend: "jax" (MJX's JAX implementation, the default and the CPU's) or "warp" (MuJoCo
@@ -107,11 +109,12 @@ class EnvConfig:
             raise EnvConfigError(f"env.reward_weights: unknown term(s) {', '.join(unknown)}; "
                                  f"terms: {', '.join(REWARD_WEIGHTS)}")
         space = self.space  # the space file's refusals, and its sha256 against the recorded one
-        if not space.core_only:  # refused here, before anything compiles (bank.py would refuse it later)
-            other = ", ".join(p.name for p in space.parameters if p.core_field is None or len(p.drives) > 1)
-            raise EnvConfigError(
-                f"env.design_space = {self.design_space!r}: parameter(s) {other} drive robot-spec fields beyond "
-                "λ1, λ2, λ3, ø, o; the env's batched model fields take only those five (docs/design_spaces.md)")
+        if not space.core_only:  # refused here, before anything compiles (the bank would refuse it later)
+            from mjcf_builder.fields import unbatched
+
+            refused = unbatched(space)  # a spec number the batched model fields cannot vary per design
+            if refused:
+                raise EnvConfigError(f"env.design_space = {self.design_space!r}: {refused[0]}")
         if self.fixed_design:
             from geometry.design import Design
 
@@ -150,7 +153,8 @@ class EnvConfig:
                 kwargs[key] = {**REWARD_WEIGHTS, **{k: float(v) for k, v in value.items()}}
             elif key == "fixed_design":
                 if not isinstance(value, list) or not all(isinstance(v, (int, float)) for v in value):
-                    raise EnvConfigError(f"env.fixed_design must be a list of 5 numbers, got {value!r}")
+                    raise EnvConfigError("env.fixed_design must be a list of numbers (one per parameter of the "
+                                         f"design space), got {value!r}")
                 kwargs[key] = tuple(float(v) for v in value)
             elif key == "backend":
                 if not isinstance(value, str):

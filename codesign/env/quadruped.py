@@ -43,7 +43,7 @@ MODEL_FIELDS_DR = ("geom_friction", "actuator_gainprm", "actuator_biasprm", "dof
 @struct.dataclass
 class EnvInfo:
     bank_index: jax.Array
-    design: jax.Array  # (5,)
+    design: jax.Array  # (dimension,) the design over the env's space, raw (the thesis's: [λ1, λ2, λ3, ø, o])
     model: dict  # this env's MJX model fields
     standing: jax.Array  # (12,)
     height: jax.Array  # ()
@@ -93,6 +93,8 @@ class QuadrupedEnv:
         # name, sha256 and file of the design space the designs come from (recorded in checkpoints)
         self.design_space: dict[str, str] = self.config.space.record()
         self.bank = bank or build_bank(self.config, seed=seed)
+        space = self.config.space
+        self.layout = obs_lib.layout_for(space.dimension)
         self.model = nominal_model(self.config.payload_kg)
         m = self.model
         stepping = stepping_model(m, self.config)
@@ -102,7 +104,7 @@ class QuadrupedEnv:
         self._physics_step = backend_lib.step_fn(self.backend)
         self.dt = SUBSTEPS * m.opt.timestep
         self._fields = backend_lib.device_fields(self._mx, self.bank.fields, self.backend)
-        self._designs = jnp.asarray(self.bank.designs, dtype=jnp.float32)
+        self._designs = jnp.asarray(self.bank.space_values, dtype=jnp.float32)
         self._home = jnp.asarray(self.bank.home_qpos, dtype=jnp.float32)
         self._standing = jnp.asarray(self.bank.standing, dtype=jnp.float32)
         self._height = jnp.asarray(self.bank.height, dtype=jnp.float32)
@@ -118,14 +120,23 @@ class QuadrupedEnv:
         self._hi = jnp.asarray(np.tile(per_leg[:, 1], 4), dtype=jnp.float32)
         self._flex = r["knee_flexion"]
         self._foot_radius = spec.foot_radius
+        # Where the design's ø and o sit in its space's vector (None: the space fixes them at 0, no spring),
+        # whether its parameters set the foot radius (then each env reads its feet's spheres from its own
+        # model), and the affine map of its design observation (None: raw values).
+        self._wheel_at = _index_of(space, "wheel_diameter_mm")
+        self._offset_at = _index_of(space, "spring_offset_mm")
+        self._foot_radius_varies = any(d.target == "legs.foot_radius" for p in space.parameters for d in p.drives)
+        self._observe_box = None if space.observation == "raw" else (
+            jnp.asarray(space.box_low, dtype=jnp.float32),
+            jnp.asarray(space.box_high - space.box_low, dtype=jnp.float32))
         self._scale = jnp.asarray(np.tile(self.config.action_scale, 4), dtype=jnp.float32)
-        self._noise_mask = jnp.asarray(obs_lib.noise_mask())
+        self._noise_mask = jnp.asarray(obs_lib.noise_mask(self.layout))
         self._weights = dict(self.config.reward_weights)
 
     # ----- protocol -----------------------------------------------------------------------------
     @property
     def observation_size(self) -> int:
-        return obs_lib.DEFAULT_LAYOUT.size
+        return self.layout.size
 
     @property
     def action_size(self) -> int:
@@ -151,7 +162,7 @@ class QuadrupedEnv:
         fields = backend_lib.device_fields(self._mx, {k: v for k, v in bank.fields.items() if k in self._fields},
                                            self.backend)
         return {"bank_index": jnp.arange(bank.size), "fields": fields,
-                "design": jnp.asarray(bank.designs, jnp.float32), "home": jnp.asarray(bank.home_qpos, jnp.float32),
+                "design": jnp.asarray(bank.space_values, jnp.float32), "home": jnp.asarray(bank.home_qpos, jnp.float32),
                 "standing": jnp.asarray(bank.standing, jnp.float32), "height": jnp.asarray(bank.height, jnp.float32)}
 
     def reset_from(self, rng: jax.Array, row: dict) -> State:
@@ -216,7 +227,7 @@ class QuadrupedEnv:
         step_obs = self._observe(data, info.design, command, info.standing, action, k_obs)
         contact_filt = q.contact | info.last_contact
         feet = data.site_xpos[self._feet]
-        clearance = feet[:, 2] - self._foot_radius
+        clearance = feet[:, 2] - self._feet_radius(model)
         info = info.replace(
             model=model, command=command, last_action=action,
             history=obs_lib.push_history(jnp, info.history, step_obs),
@@ -261,11 +272,33 @@ class QuadrupedEnv:
         model["dof_damping"] = mx.dof_damping.at[self._dadr].add(u(k4, c.damping_offset, (12,)))
         return model
 
+    def _wheel(self, design: jax.Array):
+        """ø (mm) of the design (0: no spring, where its space does not drive ø)."""
+        return design[self._wheel_at] if self._wheel_at is not None else jnp.zeros((), design.dtype)
+
+    def _offset(self, design: jax.Array):
+        """o (mm) of the design (0 where its space does not drive o)."""
+        return design[self._offset_at] if self._offset_at is not None else jnp.zeros((), design.dtype)
+
+    def _feet_radius(self, model: dict):
+        """The feet's contact-sphere radius (m): the spec's, or each foot's own in this env's model where
+        the design space sets it."""
+        if not self._foot_radius_varies:
+            return self._foot_radius
+        return model["geom_size"][self._foot_geoms, 0]
+
+    def design_observation(self, design: jax.Array) -> jax.Array:
+        """The policy's view of a design (its space's `observation`: raw, or by the sampling box)."""
+        if self._observe_box is None:
+            return design
+        low, span = self._observe_box
+        return (design - low) / span
+
     def _spring_lengths(self, design: jax.Array, rng: jax.Array) -> jax.Array:
         """Tendon spring lengths with the offset noise of Sec. III-C2: onset at q = -(o + n)/r."""
-        r = design[3] / 2000.0
+        r = self._wheel(design) / 2000.0
         noise = jax.random.uniform(rng, minval=-1.0, maxval=1.0) * self.config.spring_offset_noise_mm
-        o = jnp.clip(design[4] + noise, 0.0, None) / 1000.0
+        o = jnp.clip(self._offset(design) + noise, 0.0, None) / 1000.0
         onset = jnp.where(r > 0, -o / jnp.where(r > 0, r, 1.0), 0.0)
         lengths = jnp.stack([jnp.full(4, -10.0), jnp.full(4, onset)], axis=1)
         return lengths.astype(self._mx.tendon_lengthspring.dtype)
@@ -273,7 +306,7 @@ class QuadrupedEnv:
     def motor_controls(self, data, info: EnvInfo, action: jax.Array, model: dict) -> jax.Array:
         """Targets q_stand + scale·a clipped to the joint ranges, plus the spring feed-forward."""
         targets = jnp.clip(info.standing + self._scale * action, self._lo, self._hi)
-        tau_ff = spring_feedforward(jnp, data.qpos[self._qadr], info.design[3], info.design[4])
+        tau_ff = spring_feedforward(jnp, data.qpos[self._qadr], self._wheel(info.design), self._offset(info.design))
         return targets + tau_ff / model["actuator_gainprm"][:, 0]
 
     def _apply_push(self, data, step: jax.Array, rng: jax.Array):
@@ -284,15 +317,16 @@ class QuadrupedEnv:
 
     def _observe(self, data, design, command, standing, last_action, rng) -> jax.Array:
         quat = data.xquat[self._torso]
-        step = obs_lib.step_observation(jnp, design, command, obs_lib.gravity_in_body(jnp, quat),
-                                        data.qvel[5], data.qpos[self._qadr], standing, last_action)
+        step = obs_lib.step_observation(jnp, self.design_observation(design), command,
+                                        obs_lib.gravity_in_body(jnp, quat), data.qvel[5], data.qpos[self._qadr],
+                                        standing, last_action, layout=self.layout)
         noise = jax.random.uniform(rng, step.shape, minval=-1.0, maxval=1.0) * self.config.observation_noise
         return step + noise * self._noise_mask
 
     def _quantities(self, data, info: EnvInfo, action: jax.Array, step: jax.Array) -> Quantities:
         rot = data.xmat[self._torso]
         feet = data.site_xpos[self._feet]
-        contact = (feet[:, 2] - self._foot_radius) < self.config.contact_threshold
+        contact = (feet[:, 2] - self._feet_radius(info.model)) < self.config.contact_threshold
         contact_filt = contact | info.last_contact
         first_contact = (info.air_time > 0) & contact_filt
         return Quantities(
@@ -313,6 +347,14 @@ class QuadrupedEnv:
             jnp.any(flex > self._flex[1])
         low = data.qpos[2] < self.config.height_termination_ratio * info.height
         return (up < 0.0) | limits | low
+
+
+def _index_of(space, field: str) -> int | None:
+    """Where the parameter that is thesis quantity `field` sits in the space's vector (None: undriven)."""
+    for i, p in enumerate(space.parameters):
+        if p.core_field == field:
+            return i
+    return None
 
 
 def model_of(env: QuadrupedEnv, state: State) -> mjx.Model:

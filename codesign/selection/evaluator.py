@@ -1,7 +1,8 @@
 """The contract between the selection loop and whatever evaluates designs.
 
 A `BatchEvaluator` takes B designs as a (B, 5) array of snapped design vectors [λ1, λ2, λ3, ø, o]
-(`geometry.design.FIELDS` order and units) and one evaluation seed, runs one episode of the task per
+(`geometry.design.FIELDS` order and units) — for a design space whose parameters drive more than those
+five, its own (B, dimension) vectors (`DesignSpace.evaluated_vectors`) — and one evaluation seed, runs one episode of the task per
 design, every design under the same seed (common random numbers: the same commands, noise and
 pushes), and returns one `EvalResult` per design, in order. The MJX evaluator runs them in
 parallel under the universal policy; `codesign.selection.analytic` has cheap stand-ins for tests.

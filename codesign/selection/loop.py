@@ -308,12 +308,13 @@ def _evaluate(evaluator: BatchEvaluator, asked: list[asking.Asked], seed: int,
         designs = np.array([space.snapped_vector(a.params) for a in asked], dtype=np.float64)
         return check_results(evaluator(designs, seed), len(asked))
     # TPE does not know the space's constraints: a design that breaks one is not evaluated and scores
-    # the penalty (reason "infeasible"); the evaluators take the five thesis quantities
+    # the penalty (reason "infeasible"); the evaluators take the five thesis quantities, or the space's
+    # vectors where its parameters drive more (`DesignSpace.evaluated_vectors`)
     points = np.array([space.snapped_vector(a.params, design_space) for a in asked], dtype=np.float64)
     ok = design_space.feasible(points.reshape(len(asked), design_space.dimension))
     results: list[EvalResult] = [infeasible_result()] * len(asked)
     if ok.any():
-        got = check_results(evaluator(design_space.core_vectors(points[ok]), seed), int(ok.sum()))
+        got = check_results(evaluator(design_space.evaluated_vectors(points[ok]), seed), int(ok.sum()))
         for i, r in zip(np.flatnonzero(ok), got, strict=True):
             results[i] = r
     return results

@@ -41,9 +41,10 @@ def snapped_vector(params: Mapping[str, float], design_space: DesignSpace | str 
 
 
 def evaluated_vectors(params: list[Mapping[str, float]], design_space: DesignSpace | str | None = None) -> np.ndarray:
-    """(B, 5) thesis vectors [λ1, λ2, λ3, ø, o] of a batch of trials: what the evaluators take."""
+    """What the evaluators take of a batch of trials: (B, 5) thesis vectors [λ1, λ2, λ3, ø, o], or the
+    space's (B, dimension) vectors where its parameters drive more (`DesignSpace.evaluated_vectors`)."""
     s = load_space(design_space)
-    return s.core_vectors(np.array([snapped_vector(p, s) for p in params], dtype=np.float64).reshape(-1, s.dimension))
+    return s.evaluated_vectors(np.array([snapped_vector(p, s) for p in params], dtype=np.float64).reshape(-1, s.dimension))
 
 
 def design_of(params: Mapping[str, float], design_space: DesignSpace | str | None = None) -> Design:

@@ -163,9 +163,17 @@ def test_a_resume_on_another_design_space_is_refused():
         _check_resume_config(ckpt(other), run)
 
 
-def test_the_env_refuses_a_space_its_batched_fields_cannot_carry():
+def test_the_env_takes_the_second_space_and_refuses_a_spec_number_its_batched_fields_cannot_vary(tmp_path):
     from codesign.env.config import EnvConfig, EnvConfigError
 
-    with pytest.raises(EnvConfigError, match=r"env.design_space = 'hips_and_feet': parameter\(s\) hip_x, hip_y, "
-                                             r"foot_radius drive robot-spec fields beyond λ1, λ2, λ3, ø, o"):
-        EnvConfig(design_space="hips_and_feet")
+    assert EnvConfig(design_space="hips_and_feet").space.name == "hips_and_feet"
+    path = tmp_path / "planes.toml"
+    path.write_text(THESIS_TEXT.replace('name = "thesis"', 'name = "planes"').split("[designs]")[0] + (
+        '[[parameters]]\nname = "leg_plane"\nsymbol = "y_l"\nunit = "mm"\nlow = 50.0\nhigh = 70.0\n'
+        'nominal = 60.0\ndrives = { set = "body.leg_plane_y" }\n'))
+    with pytest.raises(EnvConfigError) as err:
+        EnvConfig(design_space=str(path))
+    assert str(err.value) == (
+        f"env.design_space = '{path}': design space planes ({path}): parameter leg_plane drives spec field "
+        "body.leg_plane_y, which the batched model fields cannot vary per design (they vary λ1, λ2, λ3, ø, o and "
+        "body.hip_x, body.hip_y, legs.foot_radius, parts.foot_pad.radius)")
