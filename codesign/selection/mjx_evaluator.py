@@ -34,7 +34,9 @@ def pad_rows(designs: np.ndarray, size: int) -> np.ndarray:
 
 class MjxEvaluator:
     """`MjxEvaluator(policy_dir, task)(designs (B, 5), seed) -> [EvalResult]`; the call's episode
-    (`codesign.rollout.Episode`, padded rows included) stays in `last_episode` for tracking curves."""
+    (`codesign.rollout.Episode`, padded rows included) stays in `last_episode` for tracking curves.
+    The designs are of the policy's design space, as the selection gives them
+    (`DesignSpace.evaluated_vectors`: (B, 5), or (B, dimension) for a space that drives more)."""
 
     last_episode = None
 
@@ -42,12 +44,15 @@ class MjxEvaluator:
                  disturbances: bool = True):
         import jax
 
+        from codesign.bundle import training_env
         from codesign.env.config import EnvConfig
         from codesign.evaluation import checkpoint_file
         from codesign.ppo.export import load_policy
 
         self.task = task
-        self.policy = load_policy(checkpoint_file(Path(policy)))
+        ckpt = checkpoint_file(Path(policy))
+        self.policy = load_policy(ckpt)
+        trained = training_env(ckpt)  # the design space the policy was trained on
         d = task.disturbances
         on = bool(disturbances)
         self.disturbances = on
@@ -56,7 +61,10 @@ class MjxEvaluator:
             push_interval_steps=d.push_interval_steps,
             observation_noise=0.065 if d.observation_noise and on else 0.0,
             spring_offset_noise_mm=1.0 if d.spring_offset_noise and on else 0.0, backend=backend,
+            design_space=trained.design_space, design_space_sha256=trained.design_space_sha256,
         )
+        space = self.config.space
+        self.design_width = 5 if space.core_only else space.dimension  # columns of a designs array
         self._env = None
         self._size = None
         self.pad = jax.default_backend() != "cpu" if pad is None else bool(pad)

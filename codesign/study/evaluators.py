@@ -30,7 +30,7 @@ class PaddedEvaluator:
     def run(self, designs: np.ndarray, seed: int) -> tuple[list[EvalResult], np.ndarray]:
         """(results, velocities (n, T, 3)) of n designs: body-frame vx, vy [m/s] and yaw rate [rad/s]
         per control step, the three axes a task commands."""
-        designs = np.asarray(designs, dtype=np.float64).reshape(-1, 5)
+        designs = np.asarray(designs, dtype=np.float64).reshape(-1, getattr(self.inner, "design_width", 5))
         n = len(designs)
         results: list[EvalResult] = []
         vx: list[np.ndarray] = []

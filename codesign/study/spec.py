@@ -54,7 +54,8 @@ KEYS: dict[str, str] = {  # key -> what it must be (used in refusals and docs)
     "startup_trials": "an integer >= 1",
     "episode_steps": "an integer >= 1 (optional)",
     "train_steps": "an integer >= 1 (optional; only with policy = \"train\")",
-    "designs_to_compare": "a non-empty list of designs (d1n, d2n, d1star, d2star or \"λ1,λ2,λ3,ø,o\")",
+    "designs_to_compare": "a non-empty list of designs of the policy's design space (d1n, d2n, d1star, d2star, "
+                          "\"λ1,λ2,λ3,ø,o\" or name=value pairs)",
 }
 REQUIRED = ("name", "preset", "policy", "seed", "tasks", "trials", "batch", "startup_trials")
 TABLES = ("study", "ppo", "env")
@@ -72,7 +73,8 @@ class StudySpec:
       tasks: the task references as given, made absolute where they are paths.
       task_names: the loaded tasks' names (unique; they name the study's sub-folders).
       policy: "train", "packaged" or an absolute path.
-      designs_to_compare: (label, [λ1, λ2, λ3, ø, o]) pairs; labels are unique.
+      designs_to_compare: (label, values over the policy's design space) pairs (thesis: [λ1, λ2, λ3, ø, o]);
+        labels are unique.
       ppo, env: the training override tables (empty unless given).
       source: the file it was read from (not part of the spec's identity).
     """
@@ -349,7 +351,7 @@ def parse_study(text: str, *, source: str = "<study>", base: Path | None = None)
             raise chk.fail("tasks", f"task name {n!r} cannot name a folder; must be {KEYS['name']}")
 
     compare = _designs(chk.strings(study, "designs_to_compare") if "designs_to_compare" in study
-                       else list(DEFAULT_COMPARE), chk)
+                       else list(DEFAULT_COMPARE), chk, _study_space(policy, tables, chk))
     return StudySpec(
         name=name, preset=preset, policy=policy, seed=seed, tasks=tuple(refs), task_names=tuple(names),
         trials=trials, batch=batch, startup_trials=startup, episode_steps=episode_steps,
@@ -359,19 +361,40 @@ def parse_study(text: str, *, source: str = "<study>", base: Path | None = None)
         source=source)
 
 
-def _designs(texts: list[str], chk: _Checker) -> tuple[tuple[str, tuple[float, ...]], ...]:
+def _study_space(policy: str, tables: dict[str, dict], chk: _Checker):
+    """The design space the study's policy is (or will be) trained on: a trained policy's [env]
+    design_space (the thesis's by default), or the given policy's recorded one."""
+    from geometry.errors import GeometryError
+
+    try:
+        if policy == POLICY_TRAIN:
+            from codesign.env.config import EnvConfig
+
+            return EnvConfig.from_dict(tables.get("env")).space  # _check_training has checked the table
+        from codesign.bundle import policy_space
+
+        return policy_space(packaged_policy_dir(chk.source) if policy == POLICY_PACKAGED else Path(policy))
+    except (GeometryError, ValueError) as exc:
+        raise chk.fail("policy", f"its design space: {exc}") from None
+
+
+def _designs(texts: list[str], chk: _Checker, space=None) -> tuple[tuple[str, tuple[float, ...]], ...]:
+    """(label, values over `space`) of each design (names, vectors, name=value pairs or files of it)."""
     from geometry.design import Design, DesignError
 
     out: list[tuple[str, tuple[float, ...]]] = []
     for text in texts:
         try:
-            d = Design.parse(text)
+            d = Design.parse(text, space)
+            if space is not None and d.space != space:
+                raise DesignError(f"it is of design space {d.space.name}, the study's policy is trained on "
+                                  f"design space {space.name} ({space.file})")
         except DesignError as exc:
             raise chk.fail("designs_to_compare", f"{text!r}: {exc}") from None
         label = d.label()
         if label in [lab for lab, _ in out]:
             raise chk.fail("designs_to_compare", f"{text!r} is listed twice (as {label})")
-        out.append((label, tuple(float(x) for x in d.as_vector())))
+        out.append((label, tuple(float(x) for x in d.space_vector())))
     return tuple(out)
 
 
