@@ -68,6 +68,12 @@ class _Wrapper:
         """Same as the wrapped env."""
         return self.env.action_size
 
+    @property
+    def design_space(self) -> dict | None:
+        """The wrapped env's design space record (name, sha256, file), if it has one: what the trainer
+        writes into checkpoint meta and checks on a resume."""
+        return getattr(self.env, "design_space", None)
+
 
 class EpisodeWrapper(_Wrapper):
     """Ends episodes after ``episode_length`` steps and flags those ends as truncations.

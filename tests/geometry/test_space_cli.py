@@ -145,3 +145,23 @@ def test_bundle_and_policy_eval_refuse_a_design_of_another_space(tmp_path):
             f"{default_space().sha256[:12]}); design d[0.8,1,1,0,0] is of design space copy ({space_file}") in lines[0]
     result = runner.invoke(app, ["policy", "eval", "--policy", str(run), "--designs", other], env=WIDE)
     assert result.exit_code == 2 and "trained on design space thesis" in result.output and "design space copy" in result.output
+
+
+def test_the_universal_policy_refuses_a_design_of_the_second_space_naming_both(tmp_path):
+    """The shipped policy (codesign/policies/universal, trained before design spaces existed: the
+    thesis's) refuses a hips_and_feet design in one line, before anything is built or written."""
+    from codesign.study.spec import packaged_policy_dir
+    from geometry.space import load_space
+
+    universal, second = packaged_policy_dir(), load_space("hips_and_feet")
+    out = tmp_path / "bundle"
+    expected = (f"the policy was trained on design space thesis (geometry/spaces/thesis.toml, sha256 "
+                f"{default_space().sha256[:12]}); design d[1,1,1,0,0,200,75,20] is of design space hips_and_feet "
+                f"(geometry/spaces/hips_and_feet.toml, sha256 {second.sha256[:12]})")
+    for args in (["bundle", "--policy", str(universal), "--design", "space=hips_and_feet,hip_x=200", "--out", str(out)],
+                 ["policy", "eval", "--policy", str(universal), "--designs", "space=hips_and_feet,hip_x=200"]):
+        result = runner.invoke(app, args, env=WIDE)
+        lines = [line for line in result.output.splitlines() if line.strip()]
+        assert result.exit_code == 2 and len(lines) == 1, result.output
+        assert expected in lines[0]
+    assert not out.exists()

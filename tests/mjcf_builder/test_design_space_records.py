@@ -177,3 +177,17 @@ def test_the_env_takes_the_second_space_and_refuses_a_spec_number_its_batched_fi
         f"env.design_space = '{path}': design space planes ({path}): parameter leg_plane drives spec field "
         "body.leg_plane_y, which the batched model fields cannot vary per design (they vary λ1, λ2, λ3, ø, o and "
         "body.hip_x, body.hip_y, legs.foot_radius, parts.foot_pad.radius)")
+
+
+def test_the_trainer_s_wrapped_env_passes_its_design_space_on():
+    """The trainer writes `env.design_space` of its wrapped env into checkpoint meta and checks it on
+    a resume: the wrappers pass the quadruped env's record through (None for an env without one)."""
+    pytest.importorskip("jax")
+    from types import SimpleNamespace
+
+    from codesign.ppo.wrappers import wrap_for_training
+
+    record = {"name": "hips_and_feet", "sha256": "ab" * 32, "file": "geometry/spaces/hips_and_feet.toml"}
+    env = SimpleNamespace(observation_size=585, action_size=12, design_space=record)
+    assert wrap_for_training(env, 32).design_space == record
+    assert wrap_for_training(SimpleNamespace(observation_size=3, action_size=1), 8).design_space is None
