@@ -35,7 +35,10 @@ def evaluate_designs(policy: Path, task: Task, designs: dict[str, Design], *, se
     from codesign.selection.mjx_evaluator import MjxEvaluator
 
     evaluator = MjxEvaluator(policy, task, disturbances=task.disturbances.in_evaluation)
-    vectors = np.array([d.as_vector() for d in designs.values()])
+    spaces = {d.space for d in designs.values()}
+    if len(spaces) != 1:
+        raise ValueError(f"designs of {len(spaces)} design spaces: evaluate designs of the policy's space")
+    vectors = spaces.pop().evaluated_vectors(np.array([d.space_vector() for d in designs.values()]))
     results = evaluator(vectors, seed)
     return dict(zip(designs, results))
 

@@ -190,14 +190,17 @@ def register(app: typer.Typer) -> None:
     app.command("specialise")(specialise_cmd)
 
 
-def _chosen_designs(text: str, storage: Optional[str]) -> dict:
-    """Label -> Design for `--designs`: names and 'best' separated by ',' or any specs by ';'."""
-    from geometry import NAMED, Design
+def _chosen_designs(text: str, storage: Optional[str], space=None) -> dict:
+    """Label -> Design for `--designs`: names and 'best' separated by ',' or any specs by ';', of the
+    design `space` (default: the thesis's)."""
+    from geometry import Design
+    from geometry.space import load_space
 
+    space = load_space(space)
     items = [t.strip() for t in (text.split(";") if ";" in text else text.split(","))]
-    if ";" not in text and not all(t.lower() in NAMED or t.lower() in ("best", "d1*", "d2*") for t in items):
-        items = [text]  # one design given as five numbers
-    chosen: dict = {"d1n": Design.named("d1n")}
+    if ";" not in text and not all(t.lower() in space.named or t.lower() in ("best", "d1*", "d2*") for t in items):
+        items = [text]  # one design given as its numbers
+    chosen: dict = {"d1n": Design.named("d1n", space)}
     for item in items:
         if item.lower() == "best":
             if storage is None:
@@ -206,7 +209,7 @@ def _chosen_designs(text: str, storage: Optional[str]) -> dict:
 
             label, design = best_design(storage)
         else:
-            design = Design.parse(item)
+            design = Design.parse(item, space)
             label = design.label()
         chosen[label] = design
     return chosen
@@ -227,10 +230,13 @@ def evaluate_cmd(
         from geometry import parse_designs
 
         loaded = load_task(task)
-        chosen = _chosen_designs(designs, storage)
         if not Path(policy).is_dir():
             raise FileNotFoundError(f"--policy {policy}: not a run folder")
+        from codesign.bundle import check_policy_designs, policy_space
         from codesign.comparisons import compare
+
+        chosen = _chosen_designs(designs, storage, policy_space(policy))  # over the policy's design space
+        check_policy_designs(policy, chosen.values())  # a design of another space: one line naming both
 
         table, results = compare(policy, loaded, chosen, seed=seed)
     console.print(table.to_rich())

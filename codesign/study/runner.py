@@ -207,7 +207,8 @@ def stage_evaluate(ctx: Context, work: Path) -> dict[str, Any]:
         picks = [name] + [t.name for t in ctx.tasks if t.name != name]
         labels = [lab for lab, _ in spec.designs_to_compare] + [selected_label(p) for p in picks]
         vectors = [list(v) for _, v in spec.designs_to_compare] + [selected[p]["best_design"] for p in picks]
-        results, vel = ctx.evaluator(task, evaluation=True).run(np.array(vectors), spec.seed)
+        rows = ctx.design_space().evaluated_vectors(np.array(vectors))  # thesis: the vectors as they are
+        results, vel = ctx.evaluator(task, evaluation=True).run(rows, spec.seed)
         by_label = dict(zip(labels, results, strict=True))
         on = "" if task.name == name else f" on {task.name}"
         title = f"{name}: simulation{on}, seed {spec.seed}, {task.episode_steps} steps"
