@@ -71,3 +71,14 @@ def test_a_policy_trained_on_the_second_space_selects_designs_of_it(tmp_path):
     v = best.values
     assert np.allclose(m.body(names.body("FL", "hip")).pos[:2], [v["hip_x"] / 1000, v["hip_y"] / 1000])
     assert m.geom(names.foot_geom("RR")).size[0] == pytest.approx(v["foot_radius"] / 1000)
+    try:  # and its print files (the export stage's, STL only: ~5 s with the cad extra)
+        import cadquery  # noqa: F401
+    except ImportError:
+        return
+    from printable.export import export_design
+
+    manifest = export_design(best, tmp_path / "print", formats=("stl",))
+    assert manifest["design_space"] == space.record()
+    assert [manifest["design"][k] for k in space.names] == sel["best_design"]
+    pad = next(p for p in manifest["parts"] if p["name"] == "foot_pad")
+    assert max(pad["bbox_mm"]) == pytest.approx(2 * v["foot_radius"], abs=0.1)
