@@ -82,3 +82,22 @@ def test_a_policy_trained_on_the_second_space_selects_designs_of_it(tmp_path):
     assert [manifest["design"][k] for k in space.names] == sel["best_design"]
     pad = next(p for p in manifest["parts"] if p["name"] == "foot_pad")
     assert max(pad["bbox_mm"]) == pytest.approx(2 * v["foot_radius"], abs=0.1)
+
+
+def test_designs_to_compare_are_of_the_policy_s_space():
+    """A study compares designs of the space its policy trains on: named designs of it, and a design of
+    another space is refused naming both (parse_study, before any stage runs)."""
+    from codesign.study.spec import StudyError, load_study, parse_study
+
+    spec = load_study(STUDY)
+    assert dict(spec.designs_to_compare)["d2n"] == (1.0, 1.0, 1.0, 25.0, 5.0, 185.0, 75.0, 20.0)
+    text = STUDY.read_text().replace('designs_to_compare = ["d1n", "d2n"]',
+                                     'designs_to_compare = ["d1n", "hip_x=210,foot_radius=16"]')
+    assert dict(parse_study(text).designs_to_compare)["d[1,1,1,0,0,210,75,16]"][5:] == (210.0, 75.0, 16.0)
+    thesis = STUDY.read_text().replace('design_space = "hips_and_feet"\n', "").replace(
+        'designs_to_compare = ["d1n", "d2n"]', 'designs_to_compare = ["d1n", "space=hips_and_feet,hip_x=210"]')
+    with pytest.raises(StudyError) as err:
+        parse_study(thesis, source="s.toml")
+    assert str(err.value) == ("s.toml: study.designs_to_compare: 'space=hips_and_feet,hip_x=210': it is of design "
+                              "space hips_and_feet, the study's policy is trained on design space thesis "
+                              "(geometry/spaces/thesis.toml)")

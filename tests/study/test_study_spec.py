@@ -29,11 +29,18 @@ def test_the_shipped_studies_are_valid():
 
     root = __import__("pathlib").Path(__file__).resolve().parents[2] / "codesign" / "studies"
     specs = {p.stem: load_study(p) for p in sorted(root.glob("*.toml"))}
-    assert set(specs) == {"smoke", "quick", "paper"}
+    assert set(specs) == {"smoke", "smoke_hips_and_feet", "quick", "paper"}
     s = specs["smoke"]
     assert (s.preset, s.trials, s.batch, s.episode_steps, s.train_steps, s.task_names) == (
         "smoke", 4, 4, 50, 512, ("task1",))
     assert s.baseline == "d1n" and [lab for lab, _ in s.designs_to_compare] == ["d1n", "d2n"]
+    h = specs["smoke_hips_and_feet"]  # the smoke study's budget, trained on the second design space
+    assert (h.preset, h.trials, h.batch, h.episode_steps, h.train_steps, h.task_names) == (
+        s.preset, s.trials, s.batch, s.episode_steps, s.train_steps, s.task_names)
+    assert h.env["design_space"] == "hips_and_feet"
+    assert h.designs_to_compare == (("d1n", (1.0, 1.0, 1.0, 0.0, 0.0, 185.0, 75.0, 20.0)),
+                                    ("d2n", (1.0, 1.0, 1.0, 25.0, 5.0, 185.0, 75.0, 20.0)))
+    assert s.designs_to_compare == (("d1n", (1.0, 1.0, 1.0, 0.0, 0.0)), ("d2n", (1.0, 1.0, 1.0, 25.0, 5.0)))
     p = specs["paper"]
     assert (p.trials, p.batch, p.startup_trials, p.episode_steps) == (1000, 20, 100, None)
     assert len(STAGE_NAMES) == 6
