@@ -16,7 +16,7 @@ import numpy as np
 
 from codesign.env.config import EnvConfig
 from geometry.design import BOX_HIGH, BOX_LOW, THESIS, Design, snap_wheel_diameter
-from geometry.errors import DesignSpaceError
+from geometry.errors import DesignError, DesignSpaceError
 from geometry.space import DesignSpace
 from mjcf_builder.fields import batch_of, design_fields
 from mjcf_builder.params import TorsoRandomisation, model_params
@@ -75,17 +75,24 @@ def torso_randomisation(n: int, config: EnvConfig, rng: np.random.Generator) -> 
                               rng.uniform(*config.torso_inertia_scale, size=n), com)
 
 
-def space_rows(designs, space: DesignSpace) -> np.ndarray:
-    """`designs` given to an env of `space` as (B, dimension) vectors of it: `Design`s of it, or arrays
-    as the evaluators give them (`DesignSpace.evaluated_vectors`: the five thesis quantities (B, 5) of a
-    space whose parameters drive only those, else the space's own vectors)."""
+def _refuse_other_spaces(designs, space: DesignSpace) -> None:
     for x in designs:
         if isinstance(x, Design) and x.space != space:
             raise DesignSpaceError(
                 f"design {x.label()} is of design space {x.space.name} ({x.space.file}), but this env draws "
                 f"from design space {space.name} ({space.file})")
-    if len(designs) and all(isinstance(x, Design) for x in designs):
+
+
+def space_rows(designs, space: DesignSpace) -> np.ndarray:
+    """`designs` given to an env of `space` as (B, dimension) vectors of it: `Design`s of it, or arrays
+    as the evaluators give them (`DesignSpace.evaluated_vectors`: the five thesis quantities (B, 5) of a
+    space whose parameters drive only those, else the space's own vectors); not a mix of the two."""
+    _refuse_other_spaces(designs, space)
+    kinds = {isinstance(x, Design) for x in designs}
+    if kinds == {True}:
         return np.array([x.space_vector() for x in designs], dtype=np.float64)
+    if kinds == {True, False}:
+        raise DesignError("give the env Designs or design vectors, not a mix of both")
     return space.from_evaluated(np.array(designs, dtype=np.float64))
 
 
@@ -101,7 +108,7 @@ def build_bank(config: EnvConfig, *, seed: int = 0, designs: np.ndarray | None =
         elif designs is None:
             d = sample_designs(config.design_bank_size, rng, space)
         else:
-            space_rows(designs, space)  # refuses Designs of another space
+            _refuse_other_spaces(designs, space)
             d = np.array([x.as_vector() if isinstance(x, Design) else x for x in designs], dtype=np.float64)
         values = None
         fields_of = d
@@ -124,7 +131,6 @@ def build_bank(config: EnvConfig, *, seed: int = 0, designs: np.ndarray | None =
 
 def fields_standing(rows: np.ndarray, config: EnvConfig, torso, space: DesignSpace | None):
     """(standing motor targets (B, 12), standing torso height (B,)) of the rows, as their fields have them."""
-
     core, spec = batch_of(rows, space, validate=False)  # design_fields validated them
     params = model_params(core, spec, payload_kg=config.payload_kg, torso=torso)
     return params.standing_motor, params.home_height
