@@ -163,9 +163,31 @@ def test_a_resume_on_another_design_space_is_refused():
         _check_resume_config(ckpt(other), run)
 
 
-def test_the_env_refuses_a_space_its_batched_fields_cannot_carry():
+def test_the_env_takes_the_second_space_and_refuses_a_spec_number_its_batched_fields_cannot_vary(tmp_path):
     from codesign.env.config import EnvConfig, EnvConfigError
 
-    with pytest.raises(EnvConfigError, match=r"env.design_space = 'hips_and_feet': parameter\(s\) hip_x, hip_y, "
-                                             r"foot_radius drive robot-spec fields beyond λ1, λ2, λ3, ø, o"):
-        EnvConfig(design_space="hips_and_feet")
+    assert EnvConfig(design_space="hips_and_feet").space.name == "hips_and_feet"
+    path = tmp_path / "planes.toml"
+    path.write_text(THESIS_TEXT.replace('name = "thesis"', 'name = "planes"').split("[designs]")[0] + (
+        '[[parameters]]\nname = "leg_plane"\nsymbol = "y_l"\nunit = "mm"\nlow = 50.0\nhigh = 70.0\n'
+        'nominal = 60.0\ndrives = { set = "body.leg_plane_y" }\n'))
+    with pytest.raises(EnvConfigError) as err:
+        EnvConfig(design_space=str(path))
+    assert str(err.value) == (
+        f"env.design_space = '{path}': design space planes ({path}): parameter leg_plane drives spec field "
+        "body.leg_plane_y, which the batched model fields cannot vary per design (they vary λ1, λ2, λ3, ø, o and "
+        "body.hip_x, body.hip_y, legs.foot_radius, parts.foot_pad.radius)")
+
+
+def test_the_trainer_s_wrapped_env_passes_its_design_space_on():
+    """The trainer writes `env.design_space` of its wrapped env into checkpoint meta and checks it on
+    a resume: the wrappers pass the quadruped env's record through (None for an env without one)."""
+    pytest.importorskip("jax")
+    from types import SimpleNamespace
+
+    from codesign.ppo.wrappers import wrap_for_training
+
+    record = {"name": "hips_and_feet", "sha256": "ab" * 32, "file": "geometry/spaces/hips_and_feet.toml"}
+    env = SimpleNamespace(observation_size=585, action_size=12, design_space=record)
+    assert wrap_for_training(env, 32).design_space == record
+    assert wrap_for_training(SimpleNamespace(observation_size=3, action_size=1), 8).design_space is None
