@@ -28,7 +28,7 @@ from printable.staging import staged_dir
 from robot import bundle as rb
 from robot.deploy_config import BUNDLE_FORMAT, DeployConfig
 from robot.errors import BundleError
-from robot.observation import DEFAULT_LAYOUT, NUM_JOINTS
+from robot.observation import DEFAULT_LAYOUT, NUM_JOINTS, ObsLayout, layout_for
 
 log = logging.getLogger(__name__)
 
@@ -40,7 +40,8 @@ ACTIVATIONS = ("silu", "swish")
 
 def check_policy_arrays(policy_arrays: Mapping[str, Any],
                         input_size: int = DEFAULT_LAYOUT.size) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Validate the trainer's arrays; returns the layers as float32 (w, b). BundleError on any mismatch."""
+    """Validate the trainer's arrays for an input `input_size` wide (a policy of another design space:
+    `layout_for(dimension).size`); returns the layers as float32 (w, b). BundleError on any mismatch."""
     keys = {"obs_mean", "obs_std", "layers", "activation"}
     missing, unknown = sorted(keys - set(policy_arrays)), sorted(set(policy_arrays) - keys)
     if missing or unknown:
@@ -81,8 +82,9 @@ def _silu(x: np.ndarray) -> np.ndarray:
 
 
 def numpy_policy(policy_arrays: Mapping[str, Any], obs: np.ndarray) -> np.ndarray:
-    """The bundle's policy in numpy (float64): obs (..., 540) -> action (..., 12)."""
-    layers = check_policy_arrays(policy_arrays)
+    """The bundle's policy in numpy (float64): obs (..., 540; a policy of another design space: its
+    layout's size) -> action (..., 12)."""
+    layers = check_policy_arrays(policy_arrays, np.shape(obs)[-1])
     mean = np.asarray(policy_arrays["obs_mean"], np.float64)
     std = np.asarray(policy_arrays["obs_std"], np.float64)
     x = np.clip((np.asarray(obs, np.float64) - mean) / std, -OBS_CLIP, OBS_CLIP)
@@ -93,13 +95,13 @@ def numpy_policy(policy_arrays: Mapping[str, Any], obs: np.ndarray) -> np.ndarra
     return np.tanh(x[..., :NUM_JOINTS])
 
 
-def build_onnx(policy_arrays: Mapping[str, Any]) -> bytes:
-    """The serialized ONNX model of the policy (imports onnx)."""
+def build_onnx(policy_arrays: Mapping[str, Any], layout: ObsLayout = DEFAULT_LAYOUT) -> bytes:
+    """The serialized ONNX model of the policy of observation `layout` (imports onnx)."""
     import onnx
     from onnx import TensorProto, helper, numpy_helper
 
-    layers = check_policy_arrays(policy_arrays)
-    n = DEFAULT_LAYOUT.size
+    layers = check_policy_arrays(policy_arrays, layout.size)
+    n = layout.size
     inits = [
         numpy_helper.from_array(np.asarray(policy_arrays["obs_mean"], np.float32), "obs_mean"),
         numpy_helper.from_array(np.asarray(policy_arrays["obs_std"], np.float32), "obs_std"),
@@ -136,7 +138,7 @@ def build_onnx(policy_arrays: Mapping[str, Any]) -> bytes:
                               producer_version=_versions().get("dogger-codesign", "unknown"))
     model.ir_version = IR_VERSION
     hidden = [int(w.shape[1]) for w, _ in layers[:-1]]
-    contract = rb.onnx_contract(hidden)
+    contract = rb.onnx_contract(hidden, layout)
     for key, value in contract.items():
         entry = model.metadata_props.add()
         entry.key, entry.value = key, value
@@ -146,15 +148,33 @@ def build_onnx(policy_arrays: Mapping[str, Any]) -> bytes:
     return model.SerializeToString()
 
 
-def deploy_config(design_vector: Any, deploy_params: Mapping[str, Any]) -> DeployConfig:
+def design_table(design_vector: Any, space: Any = None) -> dict[str, Any]:
+    """deploy.toml [design]: the thesis's five numbers alone, or a vector over another design space with
+    the space's name, parameter names, sampling box, observation and the five thesis quantities the
+    design sets. A vector not of the space's dimension is refused."""
+    vector = [float(v) for v in np.asarray(design_vector, dtype=np.float64).reshape(-1)]
+    if space is None or space.is_default:
+        return {"vector": vector}
+    if len(vector) != space.dimension:
+        raise BundleError(f"design vector has {len(vector)} numbers; design space {space.name} ({space.file}) "
+                          f"takes {space.dimension}: {space.vector_text()}")
+    return {"vector": vector, "space": space.name, "parameters": list(space.names),
+            "low": [float(v) for v in space.box_low], "high": [float(v) for v in space.box_high],
+            "observation": space.observation,
+            "quantities": [float(v) for v in space.quantities(np.asarray([vector]))[0]]}
+
+
+def deploy_config(design_vector: Any, deploy_params: Mapping[str, Any], space: Any = None) -> DeployConfig:
     """deploy.toml contents: `deploy_params` (tables of deploy.toml, without design/observation/format)
-    plus the design and this runtime's observation layout; validated."""
+    plus the design (over `space`, a geometry DesignSpace; default the thesis's: [λ1, λ2, λ3, ø, o]) and
+    the observation layout of its space's dimension; validated."""
     reserved = {"design", "observation", "format"} & set(deploy_params)
     if reserved:
         raise BundleError(
             f"deploy_params must not set {sorted(reserved)}; they come from the design and layout")
-    vector = [float(v) for v in np.asarray(design_vector, dtype=np.float64).reshape(-1)]
-    data = {"format": BUNDLE_FORMAT, "design": {"vector": vector}, "observation": DEFAULT_LAYOUT.to_dict()}
+    design = design_table(design_vector, space)
+    layout = layout_for(len(design["vector"]))
+    data = {"format": BUNDLE_FORMAT, "design": design, "observation": layout.to_dict()}
     data.update({k: dict(v) for k, v in deploy_params.items()})
     return DeployConfig.from_dict(data)
 
@@ -170,19 +190,13 @@ def _versions() -> dict[str, str]:
 
 
 def manifest_design_space(space: Any = None) -> dict[str, Any]:
-    """The manifest's design_space entry: the box the five design numbers lie in (vector order
-    [λ1, λ2, λ3, ø, o]) and the space's name, sha256 and file. Only a space whose five parameters are
-    the five thesis quantities fits a bundle: the robot's observation carries those five numbers."""
-    from geometry.space import CORE_FIELDS, default_space
+    """The manifest's design_space entry: the sampling box the design vector lies in and the parameter
+    names (vector order: [λ1, λ2, λ3, ø, o] for the thesis's), and the space's name, sha256 and file."""
+    from geometry.space import default_space
 
     space = default_space() if space is None else space
-    cores = [p.core_field for p in space.parameters]
-    if not space.core_only or sorted(cores, key=CORE_FIELDS.index) != list(CORE_FIELDS):
-        raise BundleError(f"design space {space.name} ({space.file}) has parameters {', '.join(space.names)}: a "
-                          "bundle carries exactly the five thesis quantities λ1, λ2, λ3, ø, o")
-    order = [cores.index(f) for f in CORE_FIELDS]
-    low, high = space.box_low[order], space.box_high[order]
-    return {"low": [float(v) for v in low], "high": [float(v) for v in high], **space.record()}
+    return {"low": [float(v) for v in space.box_low], "high": [float(v) for v in space.box_high],
+            rb.PARAMETERS_KEY: list(space.names), **space.record()}
 
 
 def write_manifest(root: Path, config: DeployConfig, extra: Mapping[str, Any] | None = None,
@@ -225,13 +239,14 @@ def write_bundle(policy_arrays: Mapping[str, Any], design_vector: Any, deploy_pa
 
     Args:
       policy_arrays: the trainer's arrays (see module docstring).
-      design_vector: [λ1, λ2, λ3, ø mm, o mm].
+      design_vector: the design over `space` ([λ1, λ2, λ3, ø mm, o mm] for the thesis's; `Design.space_vector`).
       deploy_params: deploy.toml tables (action, control, can, ...) as dicts; see `deploy_params_from_spec`.
       mjcf_dir: the design's MJCF directory, copied to model/.
       out_dir: the bundle directory to create.
       overwrite: replace an existing `out_dir`.
       manifest_extra: more manifest entries (the model's `weighed` printed parts, None if nominal).
-      space: the design's geometry DesignSpace (default: the thesis's), recorded in the manifest.
+      space: the design's geometry DesignSpace (default: the thesis's), recorded in deploy.toml [design]
+        (another space than the thesis's) and the manifest; the policy's input is `layout_for(dimension)`.
 
     Raises:
       BundleError: bad arrays or parameters, or an existing `out_dir` without `overwrite`.
@@ -241,11 +256,10 @@ def write_bundle(policy_arrays: Mapping[str, Any], design_vector: Any, deploy_pa
         raise BundleError(f"{out} exists; pass overwrite=True to replace it")
     if not mjcf.is_dir():
         raise BundleError(f"{mjcf}: MJCF directory not found")
-    manifest_design_space(space)  # refuse a space a bundle cannot carry before anything is written
     params = {k: dict(v) for k, v in deploy_params.items()}
     params.setdefault("model", {})["file"] = _model_file(mjcf, deploy_params)
-    config = deploy_config(design_vector, params)
-    onnx_bytes = build_onnx(policy_arrays)
+    config = deploy_config(design_vector, params, space)  # refuses a vector not of the space's dimension
+    onnx_bytes = build_onnx(policy_arrays, config.observation)
     with staged_dir(out) as tmp:
         shutil.copytree(mjcf, tmp / rb.MODEL_DIR)
         (tmp / rb.POLICY_FILE).write_bytes(onnx_bytes)

@@ -62,8 +62,9 @@ def write_design_bundle(design: Design, out: Path, policy: Path = PACKAGED_POLIC
 
     with tempfile.TemporaryDirectory() as tmp:
         write_model_dir(design, Path(tmp) / "mjcf", meshes=meshes)
-        return write_bundle(policy_arrays(checkpoint_file(policy)), design.as_vector(),
-                            deploy_params_from_spec(design, env=training_env(policy)), Path(tmp) / "mjcf", out, overwrite=True)
+        return write_bundle(policy_arrays(checkpoint_file(policy)), design.space_vector(),
+                            deploy_params_from_spec(design, env=training_env(policy)), Path(tmp) / "mjcf", out,
+                            overwrite=True, space=design.space)
 
 
 def sim_bundle(bundle_dir: Path, task: Task, seed: int = 0, *, telemetry=None):

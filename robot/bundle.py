@@ -25,7 +25,7 @@ import numpy as np
 
 from robot.deploy_config import BUNDLE_FORMAT, DeployConfig
 from robot.errors import BundleError
-from robot.observation import ACTUATOR_NAMES, DEFAULT_LAYOUT, NUM_JOINTS
+from robot.observation import ACTUATOR_NAMES, DEFAULT_LAYOUT, NUM_JOINTS, ObsLayout
 
 log = logging.getLogger(__name__)
 
@@ -41,9 +41,9 @@ CONTRACT = "dogger-policy-1"
 
 
 # ----- the ONNX contract (metadata_props of policy.onnx) --------------------------------------------
-def onnx_contract(hidden: list[int] | None = None) -> dict[str, str]:
-    """What the runtime assumes of policy.onnx, as the string pairs kept in its metadata_props."""
-    layout = DEFAULT_LAYOUT
+def onnx_contract(hidden: list[int] | None = None, layout: ObsLayout = DEFAULT_LAYOUT) -> dict[str, str]:
+    """What the runtime assumes of policy.onnx, as the string pairs kept in its metadata_props (`layout`:
+    the observation of the policy's design space, `layout_for`; the thesis's is DEFAULT_LAYOUT)."""
     out = {
         "dogger.contract": CONTRACT,
         "dogger.input": INPUT_NAME,
@@ -78,10 +78,11 @@ def contract_doc(contract: dict[str, str]) -> str:
             f"{contract['dogger.actuators']}.")
 
 
-def check_contract(path: Path, session: Any, input_size: int) -> dict[str, str]:
-    """The ONNX's metadata says what the runtime assumes (BundleError naming the key otherwise)."""
+def check_contract(path: Path, session: Any, input_size: int, layout: ObsLayout = DEFAULT_LAYOUT) -> dict[str, str]:
+    """The ONNX's metadata says what the runtime assumes of a policy of observation `layout` (BundleError
+    naming the key otherwise)."""
     meta = dict(session.get_modelmeta().custom_metadata_map)
-    want = onnx_contract()
+    want = onnx_contract(layout=layout)
     missing = sorted(set(want) - set(meta))
     if missing:
         raise BundleError(f"{path}: metadata lacks the policy contract ({', '.join(missing)}); "
@@ -93,8 +94,8 @@ def check_contract(path: Path, session: Any, input_size: int) -> dict[str, str]:
     for side, kind in kinds.items():
         if kind != "tensor(float)":
             raise BundleError(f"{path}: {side} is {kind}, the contract says float32")
-    if DEFAULT_LAYOUT.size != input_size:
-        raise BundleError(f"{path}: the contract's input is {DEFAULT_LAYOUT.size} wide, deploy.toml {input_size}")
+    if layout.size != input_size:
+        raise BundleError(f"{path}: the contract's input is {layout.size} wide, deploy.toml {input_size}")
     return meta
 
 
@@ -114,6 +115,8 @@ def manifest_text(manifest: dict[str, Any]) -> str:
 # What a manifest records of the design space beside its box (geometry.space.DesignSpace.record):
 # bundles written before design spaces existed have the box alone.
 SPACE_RECORD_KEYS = ("name", "sha256", "file")
+# ... and the parameter names, in vector order (bundles written before they were recorded lack them).
+PARAMETERS_KEY = "parameters"
 
 
 def _numbers(value: Any, n: int) -> bool:
@@ -126,14 +129,30 @@ def verify_manifest_fields(root: Path, manifest: dict[str, Any], config: DeployC
     observation layout, the versions."""
     where = root / MANIFEST_FILE
     design, space = manifest.get("design"), manifest.get("design_space")
-    if not _numbers(design, 5):
-        raise BundleError(f"{where}: design must be 5 numbers [λ1, λ2, λ3, ø, o], got {design!r}")
-    if (not isinstance(space, dict) or not {"low", "high"} <= set(space) <= {"low", "high", *SPACE_RECORD_KEYS}
-            or not _numbers(space["low"], 5)
-            or not _numbers(space["high"], 5) or not all(lo < hi for lo, hi in zip(space["low"], space["high"]))
-            or not all(isinstance(space[k], str) and space[k] for k in SPACE_RECORD_KEYS if k in space)):
-        raise BundleError(f"{where}: design_space must be {{'low': 5 numbers, 'high': 5 larger numbers}} "
-                          f"and optionally the space's {', '.join(SPACE_RECORD_KEYS)} (strings)")
+    d = config.design
+    n = len(d.vector)
+    if not _numbers(design, n):
+        what = "[λ1, λ2, λ3, ø, o]" if not d.over_space else f"over {', '.join(d.parameters)}"
+        raise BundleError(f"{where}: design must be {n} numbers {what} (as deploy.toml design.vector), got {design!r}")
+    allowed = {"low", "high", PARAMETERS_KEY, *SPACE_RECORD_KEYS}
+    if (not isinstance(space, dict) or not {"low", "high"} <= set(space) <= allowed
+            or not _numbers(space["low"], n)
+            or not _numbers(space["high"], n) or not all(lo < hi for lo, hi in zip(space["low"], space["high"]))
+            or not all(isinstance(space[k], str) and space[k] for k in SPACE_RECORD_KEYS if k in space)
+            or (PARAMETERS_KEY in space and not (isinstance(space[PARAMETERS_KEY], list)
+                                                 and len(space[PARAMETERS_KEY]) == n
+                                                 and all(isinstance(x, str) and x for x in space[PARAMETERS_KEY])))):
+        raise BundleError(f"{where}: design_space must be {{'low': {n} numbers, 'high': {n} larger numbers}} "
+                          f"and optionally the space's {', '.join(SPACE_RECORD_KEYS)} (strings) and "
+                          f"{PARAMETERS_KEY} ({n} names)")
+    if d.over_space:
+        recorded = {"name": space.get("name"), PARAMETERS_KEY: space.get(PARAMETERS_KEY),
+                    "low": space["low"], "high": space["high"]}
+        told = {"name": d.space, PARAMETERS_KEY: list(d.parameters), "low": list(d.low), "high": list(d.high)}
+        for key in recorded:
+            if recorded[key] != told[key]:
+                raise BundleError(f"{where}: design_space {key} {recorded[key]!r} differs from deploy.toml "
+                                  f"design.{'space' if key == 'name' else key} {told[key]!r}")
     outside = [i for i, (v, lo, hi) in enumerate(zip(design, space["low"], space["high"])) if not lo <= v <= hi]
     if outside:
         raise BundleError(f"{where}: design {design} lies outside the design space at entries {outside} "
@@ -143,7 +162,7 @@ def verify_manifest_fields(root: Path, manifest: dict[str, Any], config: DeployC
                           f"{list(config.design.vector)}")
     if manifest.get("observation") != config.observation.to_dict():
         raise BundleError(f"{where}: observation {manifest.get('observation')!r} differs from deploy.toml's "
-                          f"and this runtime's layout {DEFAULT_LAYOUT.to_dict()}")
+                          f"and this runtime's layout {config.observation.to_dict()}")
     versions = manifest.get("versions")
     if (not isinstance(versions, dict) or set(versions) != set(VERSION_KEYS)
             or not all(isinstance(v, str) and v for v in versions.values())):
@@ -235,9 +254,10 @@ def _session(path: Path, threads: int | None = None) -> Any:
     return ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"], enable_fallback=0)
 
 
-def check_onnx(path: Path, input_size: int, output_size: int = NUM_JOINTS, *, contract: bool = True) -> None:
-    """The ONNX loads in onnxruntime, carries the policy contract in its metadata (`contract`), takes
-    [N, input_size] float32 'obs' and gives [N, output_size] 'action'."""
+def check_onnx(path: Path, input_size: int, output_size: int = NUM_JOINTS, *, contract: bool = True,
+               layout: ObsLayout = DEFAULT_LAYOUT) -> None:
+    """The ONNX loads in onnxruntime, carries the policy contract of observation `layout` in its metadata
+    (`contract`), takes [N, input_size] float32 'obs' and gives [N, output_size] 'action'."""
     try:
         session = _session(path)
     except Exception as exc:  # onnxruntime raises its own exception types
@@ -255,7 +275,7 @@ def check_onnx(path: Path, input_size: int, output_size: int = NUM_JOINTS, *, co
     if len(shape_out) != 2 or _static_dim(shape_out[1]) not in (None, output_size):
         raise BundleError(f"{path}: output shape {shape_out} must be [N, {output_size}]")
     if contract:
-        check_contract(path, session, input_size)
+        check_contract(path, session, input_size, layout)
     result = session.run([OUTPUT_NAME], {INPUT_NAME: np.zeros((1, input_size), np.float32)})[0]
     if result.shape != (1, output_size):
         raise BundleError(
@@ -311,7 +331,7 @@ def load_bundle(path: str | Path, *, check_policy: bool = True) -> Bundle:
     if not model.resolve().is_relative_to(root.resolve()):
         raise BundleError(f"deploy.toml: model.file {config.model.file!r} leaves the bundle")
     if check_policy:
-        check_onnx(root / POLICY_FILE, config.observation.size)
+        check_onnx(root / POLICY_FILE, config.observation.size, layout=config.observation)
     return Bundle(root=root, config=config, manifest=manifest)
 
 

@@ -17,7 +17,7 @@ from robot import cybergear as cg
 from robot.commands import CommandBounds
 from robot.energy import PowerModel
 from robot.errors import BundleError
-from robot.observation import ACTUATOR_NAMES, DEFAULT_LAYOUT, NUM_JOINTS, ObsLayout
+from robot.observation import ACTUATOR_NAMES, NUM_JOINTS, ObsLayout, layout_for
 
 BUNDLE_FORMAT = "dogger-bundle-1"
 N = NUM_JOINTS
@@ -32,9 +32,52 @@ def _key(kind: str, default: Any = dataclasses.MISSING, n: int | None = None) ->
     return dataclasses.field(default=default, metadata=meta)
 
 
+DESIGN_OBSERVATIONS = ("box", "raw")  # geometry.space.OBSERVATIONS, which the runtime does not import
+
+
 @dataclasses.dataclass(frozen=True)
 class DesignTable:
-    vector: tuple[float, ...] = _key("floats", n=5)  # [λ1, λ2, λ3, ø mm, o mm]
+    """The design the bundle's policy drives. A thesis bundle has `vector` alone: [λ1, λ2, λ3, ø mm, o mm],
+    observed raw. A bundle of another design space also names the space, its parameters (the vector's
+    order), the sampling box (`low`, `high`), how the policy observes the vector (`observation`: "box",
+    (v - low) / (high - low); "raw", as it is) and the five thesis `quantities` [λ1, λ2, λ3, ø, o] the
+    design sets (the spring feed-forward takes ø and o)."""
+
+    vector: tuple[float, ...] = _key("floats")  # the design over its space (5 numbers for the thesis's)
+    space: str = _key("str", "")
+    parameters: tuple[str, ...] = _key("strs", ())
+    low: tuple[float, ...] = _key("floats", ())
+    high: tuple[float, ...] = _key("floats", ())
+    observation: str = _key("str", "")
+    quantities: tuple[float, ...] = _key("floats", ())
+
+    @property
+    def over_space(self) -> bool:
+        """True for a design of another space than the thesis's (the keys beyond `vector` are set)."""
+        return bool(self.parameters)
+
+    @property
+    def core(self) -> tuple[float, ...]:
+        """The five thesis quantities [λ1, λ2, λ3, ø mm, o mm] the design sets."""
+        return self.quantities if self.over_space else self.vector
+
+    def observed(self) -> Any:
+        """The policy's design observation (float64): the vector raw, or mapped by the box in float32
+        the way the trainer computes it (codesign.env.quadruped `design_observation`)."""
+        import numpy as np
+
+        v = np.asarray(self.vector, dtype=np.float64)
+        if not self.over_space or self.observation == "raw":
+            return v
+        low = np.asarray(self.low, dtype=np.float32)
+        span = (np.asarray(self.high, dtype=np.float64) - np.asarray(self.low, dtype=np.float64)).astype(np.float32)
+        return ((v.astype(np.float32) - low) / span).astype(np.float64)
+
+    def written(self) -> dict[str, Any]:
+        """The keys deploy.toml holds: `vector` alone for a thesis design."""
+        if not self.over_space:
+            return {"vector": list(self.vector)}
+        return {f.name: _plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -322,7 +365,9 @@ class DeployConfig:
         out: dict[str, Any] = {"format": self.format, "observation": self.observation.to_dict()}
         for name in _TABLES:
             table = getattr(self, name)
-            if table is not None:
+            if isinstance(table, DesignTable):
+                out[name] = table.written()
+            elif table is not None:
                 out[name] = {f.name: _plain(getattr(table, f.name)) for f in dataclasses.fields(table)}
         return out
 
@@ -375,9 +420,11 @@ def _check(c: DeployConfig) -> None:
     def bad(msg: str) -> None:
         raise BundleError(f"deploy.toml: {msg}")
 
-    if c.observation != DEFAULT_LAYOUT:
-        bad(f"[observation] {c.observation.to_dict()} differs from this runtime's layout "
-            f"{DEFAULT_LAYOUT.to_dict()}")
+    _check_design(c.design, bad)
+    layout = layout_for(len(c.design.vector))
+    if c.observation != layout:
+        bad(f"[observation] {c.observation.to_dict()} differs from this runtime's layout for a design of "
+            f"{len(c.design.vector)} numbers {layout.to_dict()}")
     a = c.action
     for i in range(N):
         if not a.lower[i] < a.upper[i]:
@@ -455,5 +502,39 @@ def _check(c: DeployConfig) -> None:
         c.command_bounds
     except ValueError as exc:
         bad(f"[commands]: {exc}")
-    if c.design.vector[3] < 0 or c.design.vector[4] < 0:
-        bad("design.vector: ø and o must be >= 0")
+    core = c.design.core
+    if core[3] < 0 or core[4] < 0:
+        bad(f"design.{'quantities' if c.design.over_space else 'vector'}: ø and o must be >= 0")
+
+
+def _check_design(d: DesignTable, bad: Any) -> None:
+    """The [design] table: 5 numbers alone (the thesis's), or a vector over a named space with its box."""
+    n = len(d.vector)
+    extra = {"space": d.space, "parameters": d.parameters, "low": d.low, "high": d.high,
+             "observation": d.observation, "quantities": d.quantities}
+    if not d.over_space:
+        given = sorted(k for k, v in extra.items() if v)
+        if given:
+            bad(f"design: {', '.join(given)} given without design.parameters (the space's parameter names)")
+        if n != 5:
+            bad(f"design.vector must have 5 values [λ1, λ2, λ3, ø, o] (or name its space's parameters in "
+                f"design.parameters), got {n}")
+        return
+    if n < 1:
+        bad("design.vector must have at least one value")
+    if not d.space:
+        bad("design.space must name the design space")
+    if len(d.parameters) != n or len(set(d.parameters)) != n or not all(d.parameters):
+        bad(f"design.parameters must be {n} distinct names (one per design.vector value), got {list(d.parameters)}")
+    for key in ("low", "high"):
+        if len(getattr(d, key)) != n:
+            bad(f"design.{key} must have {n} values (one per design.vector value), got {len(getattr(d, key))}")
+    if d.observation not in DESIGN_OBSERVATIONS:
+        bad(f"design.observation = {d.observation!r}; allowed: {', '.join(DESIGN_OBSERVATIONS)}")
+    if len(d.quantities) != 5:
+        bad(f"design.quantities must have 5 values [λ1, λ2, λ3, ø, o], got {len(d.quantities)}")
+    for i, (v, lo, hi) in enumerate(zip(d.vector, d.low, d.high)):
+        if not lo < hi:
+            bad(f"design.low[{i}] = {lo:g} must be below design.high[{i}] = {hi:g} ({d.parameters[i]})")
+        if not lo <= v <= hi:
+            bad(f"design.vector[{i}] = {v:g} ({d.parameters[i]}) outside the box [{lo:g}, {hi:g}]")

@@ -109,7 +109,8 @@ class Runtime:
         self.scale, self.lower, self.upper = np.array(a.scale), np.array(a.lower), np.array(a.upper)
         self.kp, self.kd = np.array(config.control.kp), np.array(config.control.kd)
         self.sign, self.offset = np.array(c.motor_sign), np.array(c.zero_offset)
-        self.design = np.array(config.design.vector)
+        self.design = np.array(config.design.observed())  # the policy's view of the design (box or raw)
+        self.core = np.array(config.design.core)  # [λ1, λ2, λ3, ø, o]: the spring feed-forward's ø and o
         self.q = np.zeros(ob.NUM_JOINTS)  # joint side
         self.qd = np.zeros(ob.NUM_JOINTS)
         self.tau = np.zeros(ob.NUM_JOINTS)
@@ -356,7 +357,7 @@ class Runtime:
     def _decide(self, now: float) -> None:
         command = np.array(self.command.as_tuple())
         step = ob.step_observation(np, self.design, command, self.gravity, self.yaw_rate, self.q,
-                                   self.standing, self.action)
+                                   self.standing, self.action, self.config.observation)
         self.history = (ob.fill_history(np, step, self.config.observation.history) if self.history is None
                         else ob.push_history(np, self.history, step))
         # a start time of 0.0 is a time (the simulated clock starts there): test for None, not falsy
@@ -372,7 +373,7 @@ class Runtime:
             self.action = action
             self.q_des = np.clip(self.standing + self.scale * action, self.lower, self.upper)
         s = self.config.spring
-        ff = spring_feedforward(np, self.q, self.design[3], self.design[4], s.gain, s.c_s)
+        ff = spring_feedforward(np, self.q, self.core[3], self.core[4], s.gain, s.c_s)
         lim = self.config.control.torque_limit
         self.tau_ff = np.clip(ff, -lim, lim)
 

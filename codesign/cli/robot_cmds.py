@@ -118,11 +118,14 @@ def check(
         cfg = b.config
         m = b.manifest
         console.print(f"[green]ok[/] {len(m['files'])} files match manifest.json (its own digest too)")
-        design = list(cfg.design.vector)
+        design = list(cfg.design.core)  # the legs record holds the five thesis quantities
         space = m["design_space"]
         named = f" {space['name']} (sha256 {space['sha256'][:12]})" if "name" in space else ""
-        console.print(f"[green]ok[/] design {design} inside the design space{named}, the same in manifest.json and "
-                      f"deploy.toml; {cfg.control.rate_hz:g} Hz, torque limit {cfg.control.torque_limit:g} N·m")
+        over = (f" over {', '.join(cfg.design.parameters)}, observed {cfg.design.observation} "
+                f"(λ1, λ2, λ3, ø, o = {design})" if cfg.design.over_space else "")
+        console.print(f"[green]ok[/] design {list(cfg.design.vector)}{over} inside the design space{named}, the same in "
+                      f"manifest.json and deploy.toml; {cfg.control.rate_hz:g} Hz, torque limit "
+                      f"{cfg.control.torque_limit:g} N·m")
         versions = ", ".join(f"{k} {v}" for k, v in m["versions"].items())
         console.print(f"[green]ok[/] observation {cfg.observation.version} ({cfg.observation.history} steps); "
                       f"bundled with {versions}")
@@ -300,7 +303,7 @@ def run(
             if other_legs:
                 err_console.print(f"warning: --other-legs: not checking the legs record {path}")
             else:
-                check_legs(path, cfg.design.vector)
+                check_legs(path, cfg.design.core)
             legs = open_legs(cfg, channels, interface)  # every bus opens before any motor is enabled
             for leg in legs:
                 opened.callback(leg.bus.shutdown)
@@ -359,7 +362,11 @@ def _design_vector(text: str) -> list[float]:
 
     path = Path(text)
     if path.is_dir():
-        vector = list(_load(path).config.design.vector)
+        d = _load(path).config.design
+        if d.over_space:
+            fail(f"{text}: a bundle of design space {d.space} ({', '.join(d.parameters)}); give its five "
+                 "numbers λ1, λ2, λ3, ø, o or a thesis design instead")
+        vector = list(d.vector)
         Design.from_vector(vector)  # refuses a design outside the box
         return vector
     return [float(v) for v in Design.parse(text).as_vector()]

@@ -149,7 +149,11 @@ def report(
 
                 loaded = dataclasses.replace(loaded, episode_steps=steps)
             quiet_mjx_import()
-            design = Design.from_vector(cfg.design.vector)
+            from geometry.space import space_from_record
+
+            # the bundle's design over its space (the manifest's record, verified by its sha256)
+            design = Design.from_vector(cfg.design.vector, space_from_record(b.manifest['design_space'])
+                                        if cfg.design.over_space else None)
             result = mjx_evaluate(policy or PACKAGED_POLICY, loaded, [design], seed, batch=1)[0]
             ev = {"task": loaded.name, "steps": loaded.episode_steps, "distance_m": result.distance,
                   "energy_wh": result.energy_wh, "energy_mech_wh": result.energy_mech_wh, "cot": result.cot,

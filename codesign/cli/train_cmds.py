@@ -123,7 +123,7 @@ def bundle(
         arrays = policy_arrays(checkpoint_file(policy))
         with tempfile.TemporaryDirectory() as tmp:
             model = write_model_dir(d, Path(tmp) / "mjcf", meshes=meshes, weighed=weighed)
-            write_bundle(arrays, d.as_vector(), deploy_params_from_spec(d, env=training_env(policy)), Path(tmp) / "mjcf", out, overwrite=force,
+            write_bundle(arrays, d.space_vector(), deploy_params_from_spec(d, env=training_env(policy)), Path(tmp) / "mjcf", out, overwrite=force,
                          manifest_extra={"weighed": model["weighed"]}, space=d.space)
     console.print(f"bundle for {d.label()} → {out} (policy.onnx, deploy.toml, model/, manifest.json)")
     console.print(f"try it on emulated motors: dogger robot sim {out} --schedule task1")

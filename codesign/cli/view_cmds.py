@@ -103,7 +103,7 @@ def resolve(target: str, policy: Optional[Path], work: Path) -> tuple[Path, Any]
 
         bundle = load_bundle(policy)
         theirs = np.asarray(bundle.config.design.vector, float)
-        if not np.allclose(theirs, design.as_vector()):
+        if theirs.shape != design.space_vector().shape or not np.allclose(theirs, design.space_vector()):
             raise ViewError(f"bundle {policy} is built for design {', '.join(f'{x:g}' for x in theirs)}, not "
                             f"{design.label()}; view the bundle itself, or pass the policy's run folder")
         return Path(bundle.model_path).parent / "scene.xml", bundle
@@ -113,7 +113,8 @@ def resolve(target: str, policy: Optional[Path], work: Path) -> tuple[Path, Any]
     from robot.bundle import load_bundle
 
     arrays = policy_arrays(checkpoint_file(policy))
-    out = write_bundle(arrays, design.as_vector(), deploy_params_from_spec(design, env=training_env(checkpoint_file(policy))), work / "mjcf", work / "bundle")
+    out = write_bundle(arrays, design.space_vector(), deploy_params_from_spec(design, env=training_env(checkpoint_file(policy))),
+                       work / "mjcf", work / "bundle", space=design.space)
     bundle = load_bundle(out)
     return Path(bundle.model_path).parent / "scene.xml", bundle
 

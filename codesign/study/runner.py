@@ -286,7 +286,7 @@ def stage_bundle(ctx: Context, work: Path) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for name, sel in ctx.selected().items():
         design = _design(sel["best_design"], sel.get("design_space"))
-        path = write_bundle(arrays, design.as_vector(), deploy_params_from_spec(design, env=env),
+        path = write_bundle(arrays, design.space_vector(), deploy_params_from_spec(design, env=env),
                             ctx.root / "export" / name / "mjcf", work / name, space=design.space)
         load_bundle(path)
         ctx.say(f"  bundle {name}: {design.label()} → bundle/{name}")

@@ -130,14 +130,18 @@ def test_bundle_manifest_design_space_entry():
 
     entry = manifest_design_space()
     assert entry == {"low": [0.7, 0.7, 0.7, 0.0, 0.0], "high": [1.3, 1.3, 1.3, 50.0, 10.0],
+                     "parameters": ["thigh_scale", "shank_scale", "foot_scale", "wheel_diameter_mm", "spring_offset_mm"],
                      "name": "thesis", "sha256": default_space().sha256, "file": "geometry/spaces/thesis.toml"}
     assert json.dumps(entry)  # plain JSON
     small = parse_space("[space]\nname = \"one\"\n[[parameters]]\nname = \"thigh_scale\"\nsymbol = \"λ1\"\n"
                         "unit = \"\"\nlow = 0.8\nhigh = 1.2\nnominal = 1.0\ndrives = {scale = \"legs.thigh_length\"}\n",
                         file="one.toml")
-    with pytest.raises(BundleError, match=r"design space one \(one.toml\) has parameters thigh_scale: a bundle "
-                                          r"carries exactly the five thesis quantities"):
-        manifest_design_space(small)
+    # any space's box and names, in its vector order (a bundle carries the design over its space)
+    assert manifest_design_space(small) == {"low": [0.8], "high": [1.2], "parameters": ["thigh_scale"],
+                                            "name": "one", "sha256": small.sha256, "file": "one.toml"}
+    from codesign.bundle import design_table
+    with pytest.raises(BundleError, match=r"^design vector has 5 numbers; design space one \(one.toml\) takes 1: λ1$"):
+        design_table([1.0, 1.0, 1.0, 0.0, 0.0], small)
 
 
 def test_a_resume_on_another_design_space_is_refused():

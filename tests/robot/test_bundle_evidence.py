@@ -137,6 +137,7 @@ def test_the_manifest_records_the_design_space(make_bundle):
 
     space = json.loads((make_bundle() / rb.MANIFEST_FILE).read_text())["design_space"]
     assert space == {"low": [0.7, 0.7, 0.7, 0.0, 0.0], "high": [1.3, 1.3, 1.3, 50.0, 10.0],
+                     "parameters": ["thigh_scale", "shank_scale", "foot_scale", "wheel_diameter_mm", "spring_offset_mm"],
                      **default_space().record()}
     assert space["name"] == "thesis" and space["file"] == "geometry/spaces/thesis.toml"
     assert space["sha256"] == default_space().sha256
