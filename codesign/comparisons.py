@@ -48,6 +48,21 @@ def compare(policy: Path, task: Task, designs: dict[str, Design], *, seed: int =
     return comparison_table(results, baseline, title=f"{task.name}: seed {seed}"), results
 
 
+def specialised_env(universal: Path, design: Design) -> dict:
+    """The [env] table of a specialised policy π_s of `design`: `fixed_design` = the design's vector over
+    the universal policy's design space (all `env.design_bank_size` rows of the bank are that design),
+    and that space (name and sha256) where it is not the thesis's. A design of another space than the
+    universal policy's is refused (one line naming both)."""
+    from codesign.bundle import check_policy_designs, training_env
+
+    space = check_policy_designs(universal, [design])
+    table: dict = {"fixed_design": design.space_vector().tolist()}
+    if not space.is_default:
+        env = training_env(universal)
+        table = {"design_space": env.design_space, "design_space_sha256": space.sha256} | table
+    return {"env": table}
+
+
 def specialise(universal: Path, designs: dict[str, Design], *, preset: str, out: Path, task: Task, seed: int = 0,
                steps: int | None = None, stop_after_s: float | None = None, say=print) -> tuple[list[dict], bool]:
     """Tab. XVIII: a specialised policy π_s per design (same hyper-parameters, `[env] fixed_design`)
@@ -63,6 +78,7 @@ def specialise(universal: Path, designs: dict[str, Design], *, preset: str, out:
 
     from codesign import training
 
+    tables = {label: specialised_env(universal, d) for label, d in designs.items()}  # refusals first
     out.mkdir(parents=True, exist_ok=True)
     deadline = None if stop_after_s is None else time.monotonic() + stop_after_s
     runs = {}
@@ -76,7 +92,7 @@ def specialise(universal: Path, designs: dict[str, Design], *, preset: str, out:
         if left is not None and left <= 0:
             return [], False
         cfg = run_dir.with_suffix(".toml")
-        cfg.write_text(tomli_w.dumps({"env": {"fixed_design": design.as_vector().tolist()}}))
+        cfg.write_text(tomli_w.dumps(tables[label]))
         overrides = {"num_timesteps": steps} if steps else None
         resume = (run_dir / "config.toml").exists()
         say(f"specialise {label}: {'resuming' if resume else 'training'} π_s ({preset} preset)")
@@ -100,14 +116,18 @@ def score_specialised(universal: Path, runs: dict[str, Path], designs: dict[str,
         results = evaluator(rows, seed)
         return _episode_reward(evaluator.last_episode), results
 
-    vectors = np.array([d.as_vector() for d in designs.values()])
+    spaces = {d.space for d in designs.values()}
+    if len(spaces) != 1:
+        raise ValueError(f"designs of {len(spaces)} design spaces: score designs of the policy's space")
+    # the rows as the evaluators take them (the thesis's: the vectors as they are)
+    vectors = spaces.pop().evaluated_vectors(np.array([d.space_vector() for d in designs.values()]))
     universal_reward, universal_cot = score(universal, vectors)
     rows = []
     for i, (label, design) in enumerate(designs.items()):
         special_reward, special_cot = score(runs[label], vectors[i:i + 1])
         u, s = float(universal_reward[i]), float(special_reward[0])
         cu, cs = universal_cot[i], special_cot[0]
-        rows.append({"design": label, "vector": design.as_vector().tolist(), "universal_reward": u,
+        rows.append({"design": label, "vector": design.space_vector().tolist(), "universal_reward": u,
                      "specialised_reward": s, "change_pct": 100.0 * (u - s) / abs(s) if s else float("nan"),
                      "task": task.name, "universal_cot": float(cu.cot), "specialised_cot": float(cs.cot),
                      "universal_fell": bool(cu.fell), "specialised_fell": bool(cs.fell),

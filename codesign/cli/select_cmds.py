@@ -412,9 +412,12 @@ def specialise_cmd(
         from codesign.training import resolve
         from geometry import parse_designs
 
+        from codesign.bundle import policy_space
+
         if policy is None:
             raise ValueError("give --study DIR, or --policy RUN_DIR")
-        chosen = {d.label(): d for d in parse_designs(designs or "d1n,d2n,d1star,d2star")}
+        # designs over the policy's design space (its named designs, or vectors of its dimension)
+        chosen = {d.label(): d for d in parse_designs(designs or "d1n,d2n,d1star,d2star", policy_space(policy))}
         resolve(preset, None, {"num_timesteps": steps} if steps else None)  # refuse before training
         if not Path(policy).is_dir():
             raise FileNotFoundError(f"--policy {policy}: not a run folder")

@@ -52,7 +52,8 @@ def run_specialised(root: str | Path, *, designs: list[str] | None = None, steps
         task = ctx.evaluation_tasks[ctx.tasks[0].name]
         steps = steps if steps is not None else spec.train_steps
         work = root / FOLDER
-        rows, complete = specialise(ctx.checkpoint(), {d: Design.from_vector(compared[d]) for d in chosen},
+        space = ctx.design_space()  # the policy's: designs_to_compare are of it
+        rows, complete = specialise(ctx.checkpoint(), {d: Design.from_vector(compared[d], space) for d in chosen},
                                     preset=spec.preset, out=work, task=task, seed=spec.seed, steps=steps,
                                     stop_after_s=time_limit_s, say=say)
         if not complete:
