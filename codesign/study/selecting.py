@@ -41,6 +41,29 @@ def finite_or_none(x: Any) -> Any:
     return float(x) if isinstance(x, (int, float)) and math.isfinite(x) else None
 
 
+def trial_design(trial, design_space) -> list[float] | None:
+    """The design vector (over `design_space`) a trial evaluated: the one its "eval" record holds (a told
+    trial), else its params snapped onto the space (a trial that failed before it was told); None for a
+    trial without a full set of params."""
+    from codesign.selection.space import snapped_vector
+
+    told = (trial.user_attrs.get("eval") or {}).get("design")
+    if told is not None:
+        return [float(v) for v in told]
+    if set(design_space.names) <= set(trial.params):
+        return [float(v) for v in snapped_vector(trial.params, design_space)]
+    return None
+
+
+def trial_records(trials, design_space) -> list[dict[str, Any]]:
+    """TASK.json's per-trial rows: number, state, value, params, design (`trial_design`), failed, cot."""
+    return [{"number": t.number, "state": t.state.name, "value": finite_or_none(t.value),
+             "params": {k: float(v) for k, v in t.params.items()},
+             "design": trial_design(t, design_space), "failed": t.user_attrs.get("failed") or False,
+             "cot": (t.user_attrs.get("eval") or {}).get("cot")}
+            for t in trials]
+
+
 def select_task(ctx, task, work: Path, *, seed: int | None = None, name: str | None = None) -> dict[str, Any]:
     """One task's selection into `work`; its summary (also written to WORK/<name>.json).
 
@@ -72,11 +95,7 @@ def select_task(ctx, task, work: Path, *, seed: int | None = None, name: str | N
                         policy=ctx.policy_tag(), progress=progress, stop_after_s=ctx.time_left(),
                         design_space=ctx.design_space())
         study = optuna.load_study(study_name=name, storage=handle.storage)
-        trials = [{"number": t.number, "state": t.state.name, "value": finite_or_none(t.value),
-                   "params": {k: float(v) for k, v in t.params.items()},
-                   "design": t.user_attrs.get("design"), "failed": t.user_attrs.get("failed") or False,
-                   "cot": (t.user_attrs.get("eval") or {}).get("cot")}
-                  for t in study.trials]
+        trials = trial_records(study.trials, ctx.design_space())
     finally:
         _close_sqlite(handle, db)
     if result.n_complete < spec.trials:
