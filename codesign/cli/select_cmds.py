@@ -227,7 +227,6 @@ def evaluate_cmd(
     """Designs side by side on a task: Δs, E, CoT, CoT_mech and the change vs d1n (Tab. XIV)."""
     with refusals():
         from codesign.task import load_task
-        from geometry import parse_designs
 
         loaded = load_task(task)
         if not Path(policy).is_dir():
