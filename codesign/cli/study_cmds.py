@@ -64,9 +64,12 @@ def _summary(result) -> None:
         raise typer.Exit(TIME_LIMIT_EXIT)
     if not result.selected or not (root / "evaluate").is_dir():
         return
+    from geometry.space import space_from_record
+
+    spaces = {space_from_record(sel.get("design_space")).vector_text() for sel in result.selected.values()}
     table = Table(title="selected designs")
     table.add_column("task")
-    table.add_column("design λ1,λ2,λ3,ø,o", no_wrap=True)
+    table.add_column("design " + " | ".join(sorted(spaces)), no_wrap=True)
     for col in ("trial", "CoT J/m", "vs baseline"):
         table.add_column(col, justify="right", overflow="fold")
     for task, sel in result.selected.items():

@@ -235,8 +235,11 @@ def stage_evaluate(ctx: Context, work: Path) -> dict[str, Any]:
             f"{r['design']} CoT {r['cot']:.2f}" if r["cot"] is not None else f"{r['design']} CoT —"
             for r in rows))
         cross = data["cross_validation"]
-        ctx.say(f"  {name}: lowest CoT {cross['best_design']}"
-                + ("" if cross["own_pick_is_best"] else f" (not this task's pick {selected_label(name)})"))
+        if cross["best_design"] is None:
+            ctx.say(f"  {name}: no design walked the whole task (every one fell or was not finite)")
+        else:
+            ctx.say(f"  {name}: lowest CoT {cross['best_design']}"
+                    + ("" if cross["own_pick_is_best"] else f" (not this task's pick {selected_label(name)})"))
     return out
 
 

@@ -1,6 +1,7 @@
 """The second design space end to end through the CLI, up to the selection: a policy trained on the CPU
 on hips_and_feet (codesign/studies/smoke_hips_and_feet.toml: the smoke study's budget) and a TPE
-selection over its 8 parameters. One study run (~3 minutes on 2 CPU cores; it compiles its own training
+selection over its 8 parameters, then the rest of the study (evaluate, export, bundle, report). One study
+run (~2 minutes on 2 CPU cores; it compiles its own training
 step and episode, the thesis smoke study's are of another observation size)."""
 
 from __future__ import annotations
@@ -71,17 +72,22 @@ def test_a_policy_trained_on_the_second_space_selects_designs_of_it(tmp_path):
     v = best.values
     assert np.allclose(m.body(names.body("FL", "hip")).pos[:2], [v["hip_x"] / 1000, v["hip_y"] / 1000])
     assert m.geom(names.foot_geom("RR")).size[0] == pytest.approx(v["foot_radius"] / 1000)
-    try:  # and its print files (the export stage's, STL only: ~5 s with the cad extra)
-        import cadquery  # noqa: F401
-    except ImportError:
-        return
-    from printable.export import export_design
+    pytest.importorskip("cadquery")  # the export stage's print files
 
-    manifest = export_design(best, tmp_path / "print", formats=("stl",))
+    # the rest of the study as a user resumes it: evaluate, export, bundle, report over the 8 parameters
+    r = CliRunner().invoke(app, ["study", "resume", str(out)], env={"COLUMNS": "200"})
+    assert r.exit_code == 0, r.output
+    assert "design " + space.vector_text() in r.output and "lowest CoT None" not in r.output
+    manifest = json.loads((out / "export" / "task1" / "print" / "manifest.json").read_text())
     assert manifest["design_space"] == space.record()
     assert [manifest["design"][k] for k in space.names] == sel["best_design"]
     pad = next(p for p in manifest["parts"] if p["name"] == "foot_pad")
     assert max(pad["bbox_mm"]) == pytest.approx(2 * v["foot_radius"], abs=0.1)
+    from robot.bundle import load_bundle
+
+    bundle = load_bundle(out / "bundle" / "task1")  # the robot runtime's loader
+    assert list(bundle.config.design.vector) == pytest.approx(sel["best_design"])
+    assert (out / "report" / "index.html").stat().st_size > 1000
 
 
 def test_designs_to_compare_are_of_the_policy_s_space():

@@ -79,6 +79,12 @@ def test_smoke_study_runs_every_stage_and_writes_every_output(smoke_study):
     assert ev["designs"]["task1*"]["cot"] != pytest.approx(best["cot"], rel=1e-6)
     assert ev["designs"]["task1*"]["cot"] == pytest.approx(best["cot"], rel=0.5)
     assert ev["designs"]["task1*"]["vector"] == pytest.approx(sel["best_design"])
+    cross = ev["cross_validation"]  # the line that names the lowest CoT, or says that none walked
+    if cross["best_design"] is None:
+        assert "task1: no design walked the whole task" in out and "lowest CoT None" not in out
+    else:
+        assert f"task1: lowest CoT {cross['best_design']}" in out
+    assert "design λ1,λ2,λ3,ø,o" in out  # the selected-designs table names the space's symbols
     csv = (root / "evaluate" / "task1_comparison.csv").read_text().splitlines()
     assert csv[0].startswith("design,distance_m")
     assert [r.split(",")[0] for r in csv[1:]] == ["d1n", "d2n", "task1*"]
