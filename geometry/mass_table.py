@@ -234,18 +234,25 @@ def tabulate_driven(spec: RobotSpec) -> MassTable:
 @functools.cache
 def driven_table() -> MassTable:
     """The shipped driven table; refused if it was made for another robot spec or other domains."""
-    spec = default_spec()
-    try:
-        data = resources.files("geometry").joinpath(DRIVEN_RESOURCE).read_bytes()
-    except FileNotFoundError:
-        raise SpecError(f"geometry/{DRIVEN_RESOURCE} is missing: run `python -m geometry.mass_table --driven`") from None
-    table = MassTable.from_bytes(data)
-    if table.spec_sha256 != spec.sha256:
-        raise SpecError(f"geometry/{DRIVEN_RESOURCE} was made for another robot spec "
-                        f"({table.spec_sha256[:12]} != {spec.sha256[:12]}): run `python -m geometry.mass_table --driven`")
+    table = _shipped(DRIVEN_RESOURCE, "python -m geometry.mass_table --driven")
     if table.domains != driven_domains():
         raise SpecError(f"geometry/{DRIVEN_RESOURCE} covers {table.domains}, the shipped design spaces drive "
                         f"{driven_domains()}: run `python -m geometry.mass_table --driven`")
+    return table
+
+
+def _shipped(resource: str, remake: str) -> MassTable:
+    """A table shipped as package data, refused if missing or made for another robot spec (`remake`
+    regenerates it)."""
+    spec = default_spec()
+    try:
+        data = resources.files("geometry").joinpath(resource).read_bytes()
+    except FileNotFoundError:
+        raise SpecError(f"geometry/{resource} is missing: run `{remake}`") from None
+    table = MassTable.from_bytes(data)
+    if table.spec_sha256 != spec.sha256:
+        raise SpecError(f"geometry/{resource} was made for another robot spec "
+                        f"({table.spec_sha256[:12]} != {spec.sha256[:12]}): run `{remake}`")
     return table
 
 
@@ -316,18 +323,7 @@ def printed_of(kind: str, solid: np.ndarray, core: np.ndarray, spec: RobotSpec):
 @functools.cache
 def default_table() -> MassTable:
     """The shipped table; refused if it was made for another robot spec."""
-    spec = default_spec()
-    try:
-        data = resources.files("geometry").joinpath(TABLE_RESOURCE).read_bytes()
-    except FileNotFoundError:
-        raise SpecError("geometry/data/mass_table.npz is missing: run `python -m geometry.mass_table`") from None
-    table = MassTable.from_bytes(data)
-    if table.spec_sha256 != spec.sha256:
-        raise SpecError(
-            "geometry/data/mass_table.npz was made for another robot spec "
-            f"({table.spec_sha256[:12]} != {spec.sha256[:12]}): run `python -m geometry.mass_table`"
-        )
-    return table
+    return _shipped(TABLE_RESOURCE, "python -m geometry.mass_table")
 
 
 def main() -> None:
