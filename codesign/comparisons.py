@@ -64,21 +64,28 @@ def specialised_env(universal: Path, design: Design) -> dict:
 
 
 def specialise(universal: Path, designs: dict[str, Design], *, preset: str, out: Path, task: Task, seed: int = 0,
-               steps: int | None = None, stop_after_s: float | None = None, say=print) -> tuple[list[dict], bool]:
+               steps: int | None = None, stop_after_s: float | None = None, say=print,
+               tables: dict[str, dict] | None = None) -> tuple[list[dict], bool]:
     """Tab. XVIII: a specialised policy π_s per design (same hyper-parameters, `[env] fixed_design`)
     against the universal π_u, each scored on that design by its episode reward and CoT on `task` (no
     DR, the same commands and noise for both; `score_specialised`).
 
     Training resumes where `out/<design>/` stopped; a finished run is marked `out/<design>.done` and not
     touched again. With `stop_after_s` the call stops after the training iteration that passes it and
-    returns ([], False): the same call continues. Returns (rows, True) once every design is trained."""
+    returns ([], False): the same call continues. Returns (rows, True) once every design is trained.
+    `tables` ({"ppo": ..., "env": ...}: a study's training tables) are the universal policy's overrides of
+    the preset, given to every π_s too (its [env] fixed design on top)."""
     import time
 
     import tomli_w
 
     from codesign import training
 
-    tables = {label: specialised_env(universal, d) for label, d in designs.items()}  # refusals first
+    base = tables or {}
+    tables = {}
+    for label, d in designs.items():  # refusals first
+        fixed = specialised_env(universal, d)
+        tables[label] = {k: v for k, v in base.items() if v and k != "env"} | {"env": base.get("env", {}) | fixed["env"]}
     out.mkdir(parents=True, exist_ok=True)
     deadline = None if stop_after_s is None else time.monotonic() + stop_after_s
     runs = {}

@@ -143,6 +143,23 @@ class QuadrupedEnv:
     def action_size(self) -> int:
         return 12
 
+    # The design bank's device arrays. A jitted function that closes over the env would bake them into
+    # its program as constants: each bank (another seed, a fixed design) a new program to compile, and a
+    # slower compile for the constants. The trainer passes them in as arguments instead (`bank_arrays`,
+    # then `with_bank_arrays` inside the traced function), so every bank of one size is one program.
+    _BANK_ARRAYS = ("_fields", "_designs", "_home", "_standing", "_height")
+
+    def bank_arrays(self) -> dict:
+        """The bank's device arrays, as `with_bank_arrays` takes them."""
+        return {name: getattr(self, name) for name in self._BANK_ARRAYS}
+
+    def with_bank_arrays(self, arrays: dict) -> "QuadrupedEnv":
+        """This env drawing from `arrays` (`bank_arrays()` of an env of the same config, or their tracers)."""
+        env = copy.copy(self)
+        for name in self._BANK_ARRAYS:
+            setattr(env, name, arrays[name])
+        return env
+
     def reset(self, rng: jax.Array) -> State:
         k_index, k_rest = jax.random.split(rng)
         index = jax.random.randint(k_index, (), 0, self.bank.size)

@@ -38,12 +38,12 @@ def make_evaluator(
         normalize_observations: whether the policy expects normalised observations.
 
     Returns:
-        A function giving ``eval/episode_return``, ``eval/episode_length`` and ``eval/reward/<name>``
+        A function ``(params, normalizer, key, env_data=None)`` giving ``eval/episode_return``, ``eval/episode_length`` and ``eval/reward/<name>``
         (means over envs of the first episode).
     """
-    wrapped = wrap_for_training(env, episode_length)
-
-    def run(params: PPOParams, normalizer: NormalizerState, key: jax.Array) -> dict[str, jax.Array]:
+    def run(params: PPOParams, normalizer: NormalizerState, key: jax.Array, env_data: Any = None) -> dict[str, jax.Array]:
+        # env_data: the env's bank arrays as an argument (`QuadrupedEnv.bank_arrays`), not constants
+        wrapped = wrap_for_training(env if env_data is None else env.with_bank_arrays(env_data), episode_length)
         state = jax.vmap(wrapped.reset)(jax.random.split(key, num_envs))
 
         def one_step(carry: tuple, _: None) -> tuple[tuple, None]:

@@ -16,7 +16,7 @@ same trajectories whatever the number of devices; only the minibatch shuffle is 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Callable
 
 import jax
@@ -79,12 +79,18 @@ class Transition:
 
 @dataclass(frozen=True)
 class Core:
-    """What the jitted functions close over."""
+    """What the jitted functions close over. `bind` (None: the env has no bank) rebuilds `env` on the
+    env data passed in as an argument (`env_data`, the bank's arrays: `QuadrupedEnv.bank_arrays`)."""
 
     env: Any
     networks: PPONetworks
     optimizer: optax.GradientTransformation
     config: PPOConfig
+    bind: Callable[[Any], Any] | None = None
+
+    def with_data(self, data: Any) -> "Core":
+        """This core with its env drawing from `data` (inside a traced function)."""
+        return self if self.bind is None or data is None else replace(self, env=self.bind(data))
 
     def prep(self, normalizer: NormalizerState, obs: jax.Array) -> jax.Array:
         """Observation as the networks see it."""
@@ -260,15 +266,17 @@ def local_training_step(core: Core, ts: TrainState) -> tuple[TrainState, Metrics
 
 def make_training_step(core: Core, mesh: jax.sharding.Mesh, donate: bool,
                        shardings: Any = None) -> Callable[[TrainState], tuple]:
-    """The jitted, device-parallel iteration ``TrainState -> (TrainState, metrics)``.
+    """The jitted, device-parallel iteration ``(TrainState, env_data) -> (TrainState, metrics)``
+    (``env_data``: the env's bank arrays, replicated, or None; `Core.with_data`).
 
     ``shardings`` (the state's ``NamedSharding`` tree) pins the output state to the input's layout:
     without it, zero-size leaves (an MJX data field of a model without mocap bodies, say) come back
     replicated, and the compiled step then refuses its own output on more than one device.
     """
     specs = state_specs()
-    mapped = shard_map(lambda ts: local_training_step(core, ts), mesh, in_specs=(specs,),
-                       out_specs=(specs, REPLICATED))
+    mapped = shard_map(lambda ts, data: local_training_step(core.with_data(data), ts), mesh,
+                       in_specs=(specs, REPLICATED), out_specs=(specs, REPLICATED))
     pinned = {} if shardings is None else {
-        "in_shardings": (shardings,), "out_shardings": (shardings, NamedSharding(mesh, REPLICATED))}
+        "in_shardings": (shardings, NamedSharding(mesh, REPLICATED)),
+        "out_shardings": (shardings, NamedSharding(mesh, REPLICATED))}
     return jax.jit(mapped, donate_argnums=(0,) if donate else (), **pinned)

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 import jax
+from jax.sharding import NamedSharding
 
 from codesign.ppo import checkpoint as ckpt_lib
 from codesign.ppo.config import ConfigError, PPOConfig
@@ -21,7 +22,7 @@ from codesign.ppo.evaluate import make_evaluator
 from codesign.ppo.export import make_policy
 from codesign.ppo.networks import NetworkFactory, PPONetworks, PPOParams, make_ppo_networks
 from codesign.ppo.normalizer import NormalizerState
-from codesign.ppo.parallel import full_shardings, make_mesh, resolve_num_devices
+from codesign.ppo.parallel import REPLICATED, full_shardings, make_mesh, resolve_num_devices
 from codesign.ppo.ppo import ENV_FIELDS, Core, TrainState, init_env_fields, init_train_state
 from codesign.ppo.ppo import make_optimizer, make_training_step, state_specs
 from codesign.ppo.logger import RunLogger
@@ -81,9 +82,11 @@ class _Run:
 
     config: PPOConfig
     core: Core
-    step: Callable[[TrainState], tuple[TrainState, dict[str, jax.Array]]]
-    init: Callable[[jax.Array], TrainState]
-    env_fields: Callable[[jax.Array], dict[str, Any]]
+    step: Callable[[TrainState, Any], tuple[TrainState, dict[str, jax.Array]]]
+    init: Callable[[jax.Array, Any], TrainState]
+    env_fields: Callable[[jax.Array, Any], dict[str, Any]]
+    env_data: Any  # the env's bank arrays on the mesh (an argument of every jitted function), or None
+    eval_data: Any
     abstract: TrainState
     shardings: TrainState
     evaluate: Callable[..., dict[str, jax.Array]] | None
@@ -98,19 +101,28 @@ def _setup(env: Env, config: PPOConfig, network_factory: NetworkFactory | None, 
     config.check_devices(num_devices)
     factory = network_factory or make_ppo_networks
     networks = factory(env.observation_size, env.action_size, config.network)
+    # An env with a design bank (QuadrupedEnv) gets it as an argument of the jitted functions, not as
+    # constants of their programs: one program per bank size, whatever its designs (a seed, a fixed
+    # design), so the persistent compilation cache serves every run of one config.
+    banked = hasattr(env, "bank_arrays")
+    bind = (lambda data: wrap_for_training(env.with_bank_arrays(data), config.episode_length)) if banked else None
     core = Core(env=wrap_for_training(env, config.episode_length), networks=networks,
-                optimizer=make_optimizer(config), config=config)
+                optimizer=make_optimizer(config), config=config, bind=bind)
     mesh = make_mesh(num_devices)
+    replicated = NamedSharding(mesh, REPLICATED)
+    env_data = jax.device_put(env.bank_arrays(), replicated) if banked else None
+    evaluated = eval_env if eval_env is not None else env
+    eval_data = jax.device_put(evaluated.bank_arrays(), replicated) if hasattr(evaluated, "bank_arrays") else None
     # One function object for the shapes and the jitted init: JAX caches a trace per function, so the
     # init (two MJX resets under vmap, ~20 s of tracing on a CPU) is traced once, not twice.
-    init_fn = lambda k: init_train_state(core, k)  # noqa: E731
-    abstract = jax.eval_shape(init_fn, jax.random.key(0))
+    init_fn = lambda k, data: init_train_state(core.with_data(data), k)  # noqa: E731
+    abstract = jax.eval_shape(init_fn, jax.random.key(0), env_data)
     shardings = full_shardings(mesh, state_specs(), abstract)
     env_shardings = {name: getattr(shardings, name) for name in ENV_FIELDS}
     evaluate = None
     if config.eval_every:
         evaluate = make_evaluator(
-            eval_env if eval_env is not None else env, networks, num_envs=config.num_eval_envs,
+            evaluated, networks, num_envs=config.num_eval_envs,
             episode_length=config.eval_episode_length or config.episode_length,
             min_std=config.network.min_std, normalize_observations=config.normalize_observations,
         )
@@ -120,8 +132,8 @@ def _setup(env: Env, config: PPOConfig, network_factory: NetworkFactory | None, 
         config=config, core=core,
         step=make_training_step(core, mesh, donate=jax.default_backend() != "cpu", shardings=shardings),
         init=jax.jit(init_fn, out_shardings=shardings),
-        env_fields=jax.jit(lambda k: init_env_fields(core, k), out_shardings=env_shardings),
-        abstract=abstract, shardings=shardings, evaluate=evaluate,
+        env_fields=jax.jit(lambda k, data: init_env_fields(core.with_data(data), k), out_shardings=env_shardings),
+        env_data=env_data, eval_data=eval_data, abstract=abstract, shardings=shardings, evaluate=evaluate,
         ckpt_dir=None if out_dir is None else out_dir / "checkpoints",
     )
 
@@ -153,17 +165,17 @@ def _start_state(run: _Run, resume: bool) -> tuple[TrainState, list[dict[str, fl
     if not resume:
         if existing:
             raise FileExistsError(f"{run.ckpt_dir} already holds checkpoints; pass resume=True or use a new out_dir")
-        return run.init(key), []
+        return run.init(key, run.env_data), []
     ckpt = ckpt_lib.latest_checkpoint(run.ckpt_dir) if run.ckpt_dir is not None else None
     if ckpt is None:
         if existing:
             raise ckpt_lib.CheckpointError(f"{run.ckpt_dir}: every checkpoint is damaged; refusing to start over")
         log.warning("resume requested but no checkpoint in %s: starting a fresh run", run.ckpt_dir)
-        return run.init(key), []
+        return run.init(key, run.env_data), []
     _check_resume_config(ckpt, run)
     state = ckpt_lib.restore_train_state(
         ckpt, run.abstract, run.shardings,
-        fresh_env_fields=lambda: run.env_fields(jax.random.fold_in(key, ckpt.iteration)),
+        fresh_env_fields=lambda: run.env_fields(jax.random.fold_in(key, ckpt.iteration), run.env_data),
     )
     log.info("resumed from %s (iteration %d, %d env steps)", ckpt.path, ckpt.iteration, ckpt.env_steps)
     return state, list(ckpt.history)
@@ -208,13 +220,13 @@ def _compile(run: _Run, state: TrainState, eval_key: jax.Array):
     """
     tic = time.perf_counter()
     if run.evaluate is None:
-        step = run.step.lower(state).compile()
+        step = run.step.lower(state, run.env_data).compile()
         log.info("training step compiled in %.1f s", time.perf_counter() - tic)
         return step, None
-    lowered_eval = run.evaluate.lower(state.params, state.normalizer, eval_key)
+    lowered_eval = run.evaluate.lower(state.params, state.normalizer, eval_key, run.eval_data)
     with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
         pending = pool.submit(lowered_eval.compile)
-        step = run.step.lower(state).compile()
+        step = run.step.lower(state, run.env_data).compile()
         step_s = time.perf_counter() - tic
         evaluate = pending.result()
     log.info("training step compiled in %.1f s (the evaluation beside it: %.1f s for both)", step_s,
@@ -240,13 +252,13 @@ def _loop(run: _Run, state: TrainState, history: list[dict[str, float]], logger:
     logger.write(start * cfg.steps_per_iteration, {"perf/compile_s": time.perf_counter() - tic})
     for it in range(start + 1, last + 1):
         tic = time.perf_counter()
-        state, raw = step(state)
+        state, raw = step(state, run.env_data)
         metrics = _iteration_metrics(raw, it)
         elapsed = time.perf_counter() - tic
         metrics.update({"perf/steps_per_s": cfg.steps_per_iteration / elapsed, "perf/iteration_s": elapsed,
                         "perf/wall_s": time.perf_counter() - t0})
         if evaluate is not None and _due(it, cfg.eval_every, last):
-            metrics.update({k: float(v) for k, v in evaluate(state.params, state.normalizer, eval_key).items()})
+            metrics.update({k: float(v) for k, v in evaluate(state.params, state.normalizer, eval_key, run.eval_data).items()})
         env_steps = it * cfg.steps_per_iteration
         if _due(it, cfg.log_every, last):
             history.append({"iteration": float(it), "env_steps": float(env_steps), **metrics})

@@ -1,8 +1,8 @@
 """Universal against specialised policies for a study (thesis Sec. IV-D2, Tab. XVIII, Fig. 11).
 
 `run_specialised(DIR)` trains, for each of the study's compared designs (the thesis: d1n, d2n,
-d1star, d2star), a policy π_s on that design alone with the study's preset (the universal policy's
-hyper-parameters; `[env] fixed_design`), then scores π_s and the study's universal policy π_u on
+d1star, d2star), a policy π_s on that design alone with the study's preset and its [ppo]/[env] tables
+(the universal policy's hyper-parameters; `[env] fixed_design`), then scores π_s and the study's universal policy π_u on
 each design in the study's first task's evaluation episode (the same episode for both): the episode
 reward (the weighted reward terms summed, Tab. XVIII's score) and the CoT. Training runs in DIR/specialised/<design>/, resumable in `--time-limit` pieces (carry
 the folder between machines); the table is DIR/specialised/specialised.json and .md, and the study's
@@ -55,7 +55,7 @@ def run_specialised(root: str | Path, *, designs: list[str] | None = None, steps
         space = ctx.design_space()  # the policy's: designs_to_compare are of it
         rows, complete = specialise(ctx.checkpoint(), {d: Design.from_vector(compared[d], space) for d in chosen},
                                     preset=spec.preset, out=work, task=task, seed=spec.seed, steps=steps,
-                                    stop_after_s=time_limit_s, say=say)
+                                    stop_after_s=time_limit_s, say=say, tables=spec.training_tables())
         if not complete:
             raise TimeLimitReached("training stopped at the time limit, its checkpoint kept")
         data = {"preset": spec.preset, "train_steps": steps, "seed": spec.seed, "task": task.name,
