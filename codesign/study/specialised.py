@@ -71,7 +71,7 @@ def run_specialised(root: str | Path, *, designs: list[str] | None = None, steps
 
 def markdown(data: dict) -> str:
     head = ("| design | π_u reward | π_s reward | π_u vs π_s [%] | thesis π_u / π_s | "
-            f"CoT π_u [J/m] | CoT π_s [J/m] | CoT π_u vs π_s [%] |\n|---|---|---|---|---|---|---|---|\n")
+            "CoT π_u [J/m] | CoT π_s [J/m] | CoT π_u vs π_s [%] |\n|---|---|---|---|---|---|---|---|\n")
     lines = []
     for r in data["rows"]:
         thesis = r.get("thesis")
