@@ -41,6 +41,7 @@ def summarise(log: Path, top: int = 25) -> None:
             programs[test].append(f"{name} {float(seconds):.0f} s")
         if event.endswith("cache_hits"):
             per[test]["hits"] += 1
+    _twice(log)
     totals = collections.Counter()
     for c in per.values():
         totals.update(c)
@@ -52,6 +53,28 @@ def summarise(log: Path, top: int = 25) -> None:
         print(f"{c['trace']:7.1f} {c['lower']:6.1f} {c['compile']:8.1f} {c['hits']:5.0f}  {test}")
         if programs[test]:
             print(" " * 31 + ", ".join(programs[test]))
+
+
+def _twice(log: Path) -> None:
+    """The programs whose persistent-cache key missed more than once (compiled in several processes,
+    or again in one): each time's test and compile seconds."""
+    missed: dict[str, list[tuple[str, str, float]]] = collections.defaultdict(list)
+    last: dict[str, str] = {}  # pid -> the key it missed last: its next compile is that program's
+    for line in log.read_text().splitlines():
+        pid, _t, test, event, name, seconds = line.split("\t")
+        if event == "key miss":
+            last[pid] = name
+            missed[name].append((pid, test.split(" ")[0], 0.0))
+        elif event.endswith("backend_compile_duration") and pid in last:
+            key = last.pop(pid)
+            p, t, _ = missed[key][-1]
+            missed[key][-1] = (p, t, float(seconds))
+    again = {k: v for k, v in missed.items() if len(v) > 1 and max(s for *_, s in v) > 2}
+    wasted = sum(sum(s for *_, s in v) - max(s for *_, s in v) for v in again.values())
+    print(f"programs compiled more than once: {len(again)}, {wasted:.0f} s of compile beyond the first")
+    for key, times in sorted(again.items(), key=lambda kv: -sum(s for *_, s in kv[1])):
+        print(f"  {key.split('|')[0]} {key.split('|')[1][-12:]}: " + "; ".join(
+            f"{s:.0f} s in {pid} {test}" for pid, test, s in times))
 
 
 def main(argv: list[str]) -> int:

@@ -71,8 +71,9 @@ def specialise(universal: Path, designs: dict[str, Design], *, preset: str, out:
     DR, the same commands and noise for both; `score_specialised`).
 
     Training resumes where `out/<design>/` stopped; a finished run is marked `out/<design>.done` and not
-    touched again. With `stop_after_s` the call stops after the training iteration that passes it and
-    returns ([], False): the same call continues. Returns (rows, True) once every design is trained.
+    touched again. With `stop_after_s` the call stops after the training iteration that passes it (the first
+    unfinished design trains at least one, however short the limit) and returns ([], False): the same
+    call continues. Returns (rows, True) once every design is trained.
     `tables` ({"ppo": ..., "env": ...}: a study's training tables) are the universal policy's overrides of
     the preset, given to every π_s too (its [env] fixed design on top)."""
     import time
@@ -89,15 +90,17 @@ def specialise(universal: Path, designs: dict[str, Design], *, preset: str, out:
     out.mkdir(parents=True, exist_ok=True)
     deadline = None if stop_after_s is None else time.monotonic() + stop_after_s
     runs = {}
+    trained = False  # a call trains at least one iteration, however short its time limit: it always gets on
     for label, design in designs.items():
         run_dir = out / label.replace(" ", "_").replace("*", "star")
         runs[label] = run_dir
         done = run_dir.with_suffix(".done")
         if done.exists():
             continue
-        left = None if deadline is None else deadline - time.monotonic()
-        if left is not None and left <= 0:
+        left = None if deadline is None else max(deadline - time.monotonic(), 0.0)
+        if trained and left == 0.0:
             return [], False
+        trained = True
         cfg = run_dir.with_suffix(".toml")
         cfg.write_text(tomli_w.dumps(tables[label]))
         overrides = {"num_timesteps": steps} if steps else None

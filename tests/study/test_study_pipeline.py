@@ -375,7 +375,7 @@ def test_a_failing_task_process_fails_the_stage_at_once_and_stops_the_others(tmp
     assert not list(work.glob("*.json"))
 
 
-def test_a_task_process_refuses_a_task_its_study_does_not_have(tmp_path, capsys):
+def test_a_task_process_refuses_a_task_its_study_does_not_have(tmp_path, capsys, monkeypatch):
     spec_file = tmp_path / "one.toml"
     spec_file.write_text('[study]\nname = "one"\npreset = "quick"\npolicy = "packaged"\nseed = 0\n'
                          'tasks = ["task1"]\ntrials = 4\nbatch = 4\nstartup_trials = 4\n')
@@ -383,6 +383,9 @@ def test_a_task_process_refuses_a_task_its_study_does_not_have(tmp_path, capsys)
     run_study(load_study(spec_file), folder, say=lambda _: None, until="policy")
     from codesign.study import select_worker, selecting
 
+    # main() asks XLA for one CPU device per core in os.environ (it is a process of its own): restored
+    # after the test, or every process this pytest worker starts later would get 2 CPU devices
+    monkeypatch.delenv("XLA_FLAGS", raising=False)
     assert select_worker.main([str(folder), str(tmp_path), "task2"]) == selecting.EXIT_USAGE
     assert "'task2' is not a task of the study" in capsys.readouterr().out
     assert not list(tmp_path.glob("*.db"))
