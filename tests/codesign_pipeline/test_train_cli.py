@@ -56,11 +56,12 @@ def test_trained_run_has_config_and_checkpoint_and_refuses_overwrite(trained):
 
 
 def test_policy_eval_reports_every_design(trained):
-    r = runner.invoke(app, ["policy", "eval", "--policy", str(trained), "--designs", "d1n,d2star",
-                            "--seconds", "2"])
+    """The default designs (d1n, d2n, d1star, d2star) for 2 s: the episode `select` below runs too (4
+    designs, 100 steps, the task's default disturbances), compiled once for both."""
+    r = runner.invoke(app, ["policy", "eval", "--policy", str(trained), "--seconds", "2"])
     assert r.exit_code == 0, r.output
-    assert "d1n" in r.output and "d2star" in r.output
-    assert re.search(r"d2star\s*│\s*-?\d+\.\d{3}", r.output)
+    for name in ("d1n", "d2n", "d1star", "d2star"):
+        assert re.search(name + r"\s*│\s*-?\d+\.\d{3}", r.output), (name, r.output)
 
 
 def test_select_with_the_mjx_evaluator(trained, tmp_path):

@@ -19,13 +19,9 @@ def env():
 
 
 @pytest.fixture(scope="module")
-def single(env):
-    """One env's jitted reset and step (compiled once for the module)."""
-    return jax.jit(env.reset), jax.jit(env.step)
-
-
-@pytest.fixture(scope="module")
 def rollout(env):
+    """N envs as the trainer steps them (episode limit, auto-reset), their jitted reset and step: the
+    module's two env programs, which every test here uses."""
     wrapped = AutoReset(EpisodeWrapper(env, 1000))
     reset, step = jax.jit(jax.vmap(wrapped.reset)), jax.jit(jax.vmap(wrapped.step))
     s0 = reset(jax.random.split(jax.random.PRNGKey(0), N))
@@ -33,11 +29,11 @@ def rollout(env):
     rng = np.random.default_rng(0)
     for _ in range(30):
         states.append(step(states[-1], jnp.asarray(rng.uniform(-1, 1, (N, 12)), dtype=jnp.float32)))
-    return wrapped, step, states
+    return wrapped, reset, step, states
 
 
 def test_shapes_and_finite(env, rollout):
-    _, _, states = rollout
+    *_, states = rollout
     s = states[-1]
     assert s.obs.shape == (N, env.observation_size) == (N, 540)
     assert s.reward.shape == (N,) and s.done.shape == (N,)
@@ -49,7 +45,7 @@ def test_shapes_and_finite(env, rollout):
 
 
 def test_each_env_carries_its_bank_design(env, rollout):
-    _, _, states = rollout
+    *_, states = rollout
     info = states[0].info.env
     idx = np.asarray(info.bank_index)
     assert np.allclose(np.asarray(info.design), env.bank.designs[idx], atol=1e-6)
@@ -58,7 +54,7 @@ def test_each_env_carries_its_bank_design(env, rollout):
 
 
 def test_reset_redraws_the_design_of_that_env_only(rollout):
-    wrapped, step, states = rollout
+    wrapped, _, step, states = rollout
     s = jax.jit(jax.vmap(wrapped.refresh))(states[-1])  # the trainer refreshes the pending starts per unroll
     forced = s.replace(done=s.done.at[1].set(1.0))
     # Make env 1 terminate on the next step by putting its torso below the termination height.
@@ -71,21 +67,22 @@ def test_reset_redraws_the_design_of_that_env_only(rollout):
     assert int(nxt.info.steps[1]) == 0 and int(nxt.info.steps[0]) == int(s.info.steps[0]) + 1
 
 
-def test_push_and_spring_noise_schedules(env, single):
+def test_push_and_spring_noise_schedules(env, rollout):
     cfg = env.config
-    reset, step = single
-    s = reset(jax.random.PRNGKey(5))
-    vel = []
-    springs = [np.asarray(s.info.model["tendon_lengthspring"])]
+    _, reset, step, _ = rollout
+    s = reset(jax.random.split(jax.random.PRNGKey(5), N))
+    springs = [np.asarray(s.info.env.model["tendon_lengthspring"])]
     for i in range(1, 101):
-        s = step(s, jnp.zeros(12))
-        springs.append(np.asarray(s.info.model["tendon_lengthspring"]))
-        vel.append(float(jnp.linalg.norm(s.pipeline_state.qvel[:2])))
+        s = step(s, jnp.zeros((N, 12)))
+        assert not np.asarray(s.done).any(), i  # standing still under the pushes: no env restarts
+        springs.append(np.asarray(s.info.env.model["tendon_lengthspring"]))
     assert cfg.push_interval_steps == 10 and cfg.kick_velocity == pytest.approx(0.12)
-    # the spring onset is re-drawn exactly at step 100 (when the design has a spring), constant before
+    # each env's spring onset is re-drawn exactly at step 100 (when its design has a spring), constant before
     assert all(np.array_equal(springs[0], x) for x in springs[1:100])
-    if float(s.info.design[3]) > 0:
-        assert not np.array_equal(springs[99], springs[100])
+    sprung = np.asarray(s.info.env.design[:, 3]) > 0
+    assert sprung.any()
+    for i in np.flatnonzero(sprung):
+        assert not np.array_equal(springs[99][i], springs[100][i]), i
 
 
 def test_stepping_model_drops_rows_the_env_never_needs(env):
@@ -108,13 +105,13 @@ def test_stepping_model_drops_rows_the_env_never_needs(env):
     assert n_limited == 20 and rows[True] - rows[False] == n_limited and rows[False] == 40
 
 
-def test_a_joint_past_its_range_ends_the_episode(env, single):
-    reset, step = single
-    s = reset(jax.random.PRNGKey(2))
+def test_a_joint_past_its_range_ends_the_episode(env, rollout):
+    _, reset, step, _ = rollout
+    s = reset(jax.random.split(jax.random.PRNGKey(2), N))
     adr, dadr = env._qadr[0], env._dadr[0]  # FL hip abduction
     hi = float(env._hi[0])
-    data = s.pipeline_state  # past the upper end and still moving outwards: no limit row stops it
-    past = s.replace(pipeline_state=data.replace(qpos=data.qpos.at[adr].set(hi + 0.3),
-                                                 qvel=data.qvel.at[dadr].set(20.0)))
-    assert float(step(past, jnp.zeros(12)).done) == 1.0
-    assert float(step(s, jnp.zeros(12)).done) == 0.0
+    data = s.pipeline_state  # env 1 past the upper end and still moving outwards: no limit row stops it
+    past = s.replace(pipeline_state=data.replace(qpos=data.qpos.at[1, adr].set(hi + 0.3),
+                                                 qvel=data.qvel.at[1, dadr].set(20.0)))
+    assert np.asarray(step(past, jnp.zeros((N, 12))).done).tolist() == [0.0, 1.0, 0.0, 0.0]
+    assert not np.asarray(step(s, jnp.zeros((N, 12))).done).any()
