@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from codesign.env.quadruped import QuadrupedEnv, power_terms
+from codesign.env.quadruped import DISTURBANCES, QuadrupedEnv, power_terms
 from mjcf_builder.loops import connect_gaps, connect_ids
 from robot.energy import motor_power
 
@@ -52,14 +52,18 @@ _ENVS: dict[tuple[str, int], QuadrupedEnv] = {}
 def episode_env(config, bank) -> tuple[QuadrupedEnv, dict]:
     """(env, rows) to run `bank`'s designs with `run_episode(env, policy, commands, rows=rows)`.
 
-    One env per env config and bank size in this process: a later bank of that size (other designs,
-    another policy, another task of the same config) reuses its compiled episode (see `_episode_fn`).
+    One env per env config (but for its disturbance sizes) and bank size in this process: a later bank
+    of that size (other designs, another policy, another task of the same config) reuses its compiled
+    episode (see `_episode_fn`). The sizes of `config`'s pushes and noise travel in the rows
+    (`codesign.env.quadruped.disturbances`), so a selection's episode and an evaluation without the
+    task's disturbances are one program, compiled once.
     """
-    key = (repr(config), int(bank.size))
+    base = dataclasses.replace(config, **{name: 0.0 for name in DISTURBANCES})
+    key = (repr(base), int(bank.size))
     if key not in _ENVS:
-        _ENVS[key] = QuadrupedEnv(config, bank=bank)
+        _ENVS[key] = QuadrupedEnv(base, bank=bank)
     env = _ENVS[key]
-    return env, env.rows_of(bank)
+    return env, env.rows_of(bank, config)
 
 
 def run_episode(env: QuadrupedEnv, policy: Callable[[jax.Array], jax.Array], commands: np.ndarray, *,

@@ -57,6 +57,19 @@ class EnvInfo:
     feet_pos: jax.Array  # (4, 3)
     step: jax.Array  # int32
     rng: jax.Array
+    disturbance: jax.Array  # (3,) kick velocity [m/s], observation noise, spring-offset noise [mm] (`disturbances`)
+
+
+DISTURBANCES = ("kick_velocity", "observation_noise", "spring_offset_noise_mm")
+
+
+def disturbances(config: EnvConfig) -> np.ndarray:
+    """The config's disturbance sizes, as the env reads them from each env's state (float32 (3,)).
+
+    Data, not constants of the compiled programs: an episode with the selection's pushes and noise and
+    one without (an evaluation whose task keeps them out) are one program (`codesign.rollout`); a size
+    of 0 gives exactly the undisturbed result (x + 0 · noise = x)."""
+    return np.array([getattr(config, name) for name in DISTURBANCES], dtype=np.float32)
 
 
 def power_terms(torque, joint_velocity, model: PowerModel = PowerModel()):
@@ -109,6 +122,7 @@ class QuadrupedEnv:
         self._home = jnp.asarray(self.bank.home_qpos, dtype=jnp.float32)
         self._standing = jnp.asarray(self.bank.standing, dtype=jnp.float32)
         self._height = jnp.asarray(self.bank.height, dtype=jnp.float32)
+        self._disturbance = jnp.asarray(disturbances(self.config))
         self._qadr = np.array([m.jnt_qposadr[m.actuator_trnid[i, 0]] for i in range(m.nu)])
         self._dadr = np.array([m.jnt_dofadr[m.actuator_trnid[i, 0]] for i in range(m.nu)])
         self._feet = np.array([m.site(names.foot_site(leg)).id for leg in names.LEGS])
@@ -147,7 +161,7 @@ class QuadrupedEnv:
     # its program as constants: each bank (another seed, a fixed design) a new program to compile, and a
     # slower compile for the constants. The trainer passes them in as arguments instead (`bank_arrays`,
     # then `with_bank_arrays` inside the traced function), so every bank of one size is one program.
-    _BANK_ARRAYS = ("_fields", "_designs", "_home", "_standing", "_height")
+    _BANK_ARRAYS = ("_fields", "_designs", "_home", "_standing", "_height", "_disturbance")
 
     def bank_arrays(self) -> dict:
         """The bank's device arrays, as `with_bank_arrays` takes them."""
@@ -171,37 +185,41 @@ class QuadrupedEnv:
 
     def row(self, index) -> dict:
         """One design's bank entry (or a batch of them, for an array of indices)."""
-        return {"bank_index": jnp.asarray(index), "fields": jax.tree_util.tree_map(lambda x: x[index], self._fields),
+        index = jnp.asarray(index)
+        return {"bank_index": index, "fields": jax.tree_util.tree_map(lambda x: x[index], self._fields),
                 "design": self._designs[index], "home": self._home[index], "standing": self._standing[index],
-                "height": self._height[index]}
+                "height": self._height[index], "disturbance": jnp.broadcast_to(self._disturbance, index.shape + (3,))}
 
-    def rows_of(self, bank: DesignBank) -> dict:
-        """Bank entries of another bank (same model) as arrays: evaluate new designs without a recompile."""
+    def rows_of(self, bank: DesignBank, config: EnvConfig | None = None) -> dict:
+        """Bank entries of another bank (same model) as arrays: evaluate new designs without a recompile,
+        with the disturbance sizes of `config` (default: the env's own)."""
         fields = backend_lib.device_fields(self._mx, {k: v for k, v in bank.fields.items() if k in self._fields},
                                            self.backend)
+        sizes = disturbances(config or self.config)
         return {"bank_index": jnp.arange(bank.size), "fields": fields,
                 "design": jnp.asarray(bank.space_values, jnp.float32), "home": jnp.asarray(bank.home_qpos, jnp.float32),
-                "standing": jnp.asarray(bank.standing, jnp.float32), "height": jnp.asarray(bank.height, jnp.float32)}
+                "standing": jnp.asarray(bank.standing, jnp.float32), "height": jnp.asarray(bank.height, jnp.float32),
+                "disturbance": jnp.asarray(np.tile(sizes, (bank.size, 1)))}
 
     def reset_from(self, rng: jax.Array, row: dict) -> State:
         """Reset with an explicit bank entry (`row`)."""
         k_dr, k_cmd, k_spring, k_obs, k_next = jax.random.split(rng, 5)
-        design = row["design"]
+        design, sizes = row["design"], row["disturbance"]
         model = self._randomise(row["fields"], design, k_dr)
-        model["tendon_lengthspring"] = self._spring_lengths(design, k_spring)
+        model["tendon_lengthspring"] = self._spring_lengths(design, k_spring, sizes[2])
         mx = self._mx.tree_replace(model)
         data = (mjx.make_data(mx) if self._data0 is None else self._data0).replace(qpos=row["home"])
         data = (physics.traced_once(mjx.forward) if self.backend == "jax" else mjx.forward)(mx, data)
         command = self.sample_command(k_cmd)
         standing = row["standing"]
         zero_action = jnp.zeros(12)
-        step_obs = self._observe(data, design, command, standing, zero_action, k_obs)
+        step_obs = self._observe(data, design, command, standing, zero_action, k_obs, sizes[1])
         feet = data.site_xpos[self._feet]
         info = EnvInfo(
             bank_index=row["bank_index"], design=design, model=model, standing=standing, height=row["height"],
             command=command, last_action=zero_action, history=obs_lib.fill_history(jnp, step_obs),
             air_time=jnp.zeros(4), swing_peak=jnp.zeros(4), last_contact=jnp.ones(4, dtype=bool),
-            feet_pos=feet, step=jnp.zeros((), jnp.int32), rng=k_next,
+            feet_pos=feet, step=jnp.zeros((), jnp.int32), rng=k_next, disturbance=sizes,
         )
         metrics = {k: jnp.zeros(()) for k in self._metric_keys()}
         return State(obs=obs_lib.flat(info.history), reward=jnp.zeros(()), done=jnp.zeros(()),
@@ -213,10 +231,11 @@ class QuadrupedEnv:
         step = info.step + 1
         model = dict(info.model)
         resample_spring = (step % self.config.spring_noise_interval_steps) == 0
-        model["tendon_lengthspring"] = jnp.where(resample_spring, self._spring_lengths(info.design, k_spring),
+        model["tendon_lengthspring"] = jnp.where(resample_spring,
+                                                 self._spring_lengths(info.design, k_spring, info.disturbance[2]),
                                                  model["tendon_lengthspring"])
         mx = self._mx.tree_replace(model)
-        data = self._apply_push(data, step, k_push)
+        data = self._apply_push(data, step, k_push, info.disturbance[0])
         data = data.replace(ctrl=self.motor_controls(data, info, action, model))
         step_fn = self._physics_step
         dadr = self._dadr
@@ -242,7 +261,7 @@ class QuadrupedEnv:
 
         command = jnp.where((step % self.config.command_resample_steps) == 0, self.sample_command(k_cmd),
                             info.command)
-        step_obs = self._observe(data, info.design, command, info.standing, action, k_obs)
+        step_obs = self._observe(data, info.design, command, info.standing, action, k_obs, info.disturbance[1])
         contact_filt = q.contact | info.last_contact
         feet = data.site_xpos[self._feet]
         clearance = feet[:, 2] - self._feet_radius(model)
@@ -312,10 +331,11 @@ class QuadrupedEnv:
         low, span = self._observe_box
         return (design - low) / span
 
-    def _spring_lengths(self, design: jax.Array, rng: jax.Array) -> jax.Array:
-        """Tendon spring lengths with the offset noise of Sec. III-C2: onset at q = -(o + n)/r."""
+    def _spring_lengths(self, design: jax.Array, rng: jax.Array, noise_mm: jax.Array) -> jax.Array:
+        """Tendon spring lengths with the offset noise of Sec. III-C2 (uniform ± `noise_mm`): onset at
+        q = -(o + n)/r."""
         r = self._wheel(design) / 2000.0
-        noise = jax.random.uniform(rng, minval=-1.0, maxval=1.0) * self.config.spring_offset_noise_mm
+        noise = jax.random.uniform(rng, minval=-1.0, maxval=1.0) * noise_mm
         o = jnp.clip(self._offset(design) + noise, 0.0, None) / 1000.0
         onset = jnp.where(r > 0, -o / jnp.where(r > 0, r, 1.0), 0.0)
         lengths = jnp.stack([jnp.full(4, -10.0), jnp.full(4, onset)], axis=1)
@@ -327,19 +347,18 @@ class QuadrupedEnv:
         tau_ff = spring_feedforward(jnp, data.qpos[self._qadr], self._wheel(info.design), self._offset(info.design))
         return targets + tau_ff / model["actuator_gainprm"][:, 0]
 
-    def _apply_push(self, data, step: jax.Array, rng: jax.Array):
+    def _apply_push(self, data, step: jax.Array, rng: jax.Array, kick_velocity: jax.Array):
         theta = jax.random.uniform(rng, maxval=2 * jnp.pi)
-        kick = jnp.array([jnp.cos(theta), jnp.sin(theta)]) * self.config.kick_velocity
+        kick = jnp.array([jnp.cos(theta), jnp.sin(theta)]) * kick_velocity
         kick = kick * ((step % self.config.push_interval_steps) == 0)
         return data.replace(qvel=data.qvel.at[:2].add(kick))
 
-    def _observe(self, data, design, command, standing, last_action, rng) -> jax.Array:
+    def _observe(self, data, design, command, standing, last_action, rng, noise: jax.Array) -> jax.Array:
         quat = data.xquat[self._torso]
         step = obs_lib.step_observation(jnp, self.design_observation(design), command,
                                         obs_lib.gravity_in_body(jnp, quat), data.qvel[5], data.qpos[self._qadr],
                                         standing, last_action, layout=self.layout)
-        noise = jax.random.uniform(rng, step.shape, minval=-1.0, maxval=1.0) * self.config.observation_noise
-        return step + noise * self._noise_mask
+        return step + jax.random.uniform(rng, step.shape, minval=-1.0, maxval=1.0) * noise * self._noise_mask
 
     def _quantities(self, data, info: EnvInfo, action: jax.Array, step: jax.Array) -> Quantities:
         rot = data.xmat[self._torso]

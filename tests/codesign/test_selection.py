@@ -695,6 +695,35 @@ def test_the_mjx_evaluator_pads_a_smaller_round_to_the_size_it_compiled():
         assert a.distance > 0.01 and math.isclose(a.cot, b.cot, rel_tol=1e-4) and a.fell == b.fell
 
 
+def test_an_evaluation_without_the_task_s_disturbances_runs_the_selection_s_compiled_episode():
+    """Pushes and noise sizes are data of the episode (codesign.env.quadruped.disturbances): `dogger
+    evaluate`'s unpushed episode of a task is the selection's program, no second compile (after the test
+    above, none at all: the same task, batch and policy), and the sizes do reach the physics."""
+    pytest.importorskip("jax")
+    import dataclasses
+
+    from jax import monitoring
+
+    from codesign.selection.mjx_evaluator import MjxEvaluator
+    from codesign.study.spec import packaged_policy_dir
+
+    task = dataclasses.replace(load_task("task1"), episode_steps=25)
+    rng = np.random.default_rng(3)
+    designs = np.array([Design.from_box(rng.uniform(BOX_LOW, BOX_HIGH)).as_vector() for _ in range(4)])
+    pushed = MjxEvaluator(packaged_policy_dir(), task)
+    with_them = pushed(designs, seed=0)
+    compiles: list[float] = []
+    monitoring.register_event_duration_secs_listener(
+        lambda event, seconds, **_: compiles.append(seconds) if event.endswith("backend_compile_duration") else None)
+    calm = MjxEvaluator(packaged_policy_dir(), task, disturbances=False)
+    without = calm(designs, seed=0)
+    assert calm._env is pushed._env and sum(compiles) < 1.0, compiles  # small host-side programs only
+    assert pushed.config.kick_velocity == pytest.approx(0.12) and calm.config.kick_velocity == 0.0
+    rows = [(a.cot, a.distance) for a in with_them], [(b.cot, b.distance) for b in without]
+    assert all(np.isfinite(x).all() for x in rows)
+    assert all(a != b for a, b in zip(*rows))  # every design's episode changed by the pushes and noise
+
+
 def _short_feet_fall(designs: np.ndarray, seed: int) -> list[EvalResult]:
     out = analytic.AnalyticEvaluator("bowl", TASK)(designs, seed)
     for i, d in enumerate(designs):
