@@ -24,6 +24,12 @@ rejects its own entries on the same machine, jax-ml/jax#38445. There DOGGER_JAX_
 the lines; the programs are compiled either way.)
 
 A folder that cannot be made means no cache, never a failed command.
+
+Set before jax is imported: jax reads JAX_COMPILATION_CACHE_DIR at import, and with a cache folder it
+adds an XLA option naming a subfolder to every program's compile options, which are part of the key.
+A process that imported jax first compiles without it, under other keys than a process that set the
+folder first: its programs and theirs never hit each other (measured in issue 32, where a profiler
+that imported jax at start-up made the study's worker processes miss the study process's programs).
 """
 
 from __future__ import annotations
