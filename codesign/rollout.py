@@ -122,11 +122,10 @@ def _episode_fn(env: QuadrupedEnv, policy: Callable, devices: int = 1) -> Callab
     else:
         def apply(_args, obs):
             return policy(obs)
-    reset = jax.vmap(env.reset_from, in_axes=(None, 0))  # the same key for every design: CRN
     loops = connect_ids(env.model)
     widest = jax.vmap(lambda eq, xpos, xmat: jnp.max(connect_gaps(jnp, loops, eq, xpos, xmat)))
 
-    def one_step(args, state, command):
+    def one_step(env, args, state, command):
         state = state.replace(info=state.info.replace(command=jnp.broadcast_to(command, state.info.command.shape)))
         nxt = jax.vmap(env.step)(state, apply(args, state.obs))
         data = nxt.pipeline_state
@@ -147,7 +146,10 @@ def _episode_fn(env: QuadrupedEnv, policy: Callable, devices: int = 1) -> Callab
         return nxt, out
 
     def episode(rows, commands, key, args):
-        _, out = jax.lax.scan(lambda state, command: one_step(args, state, command), reset(key, rows), commands)
+        # the rows' disturbance sizes (one config per call) as data of this call: `env.with_disturbances`
+        e = env.with_disturbances(rows["disturbance"][0]) if "disturbance" in rows else env
+        reset = jax.vmap(e.reset_from, in_axes=(None, 0))  # the same key for every design: CRN
+        _, out = jax.lax.scan(lambda state, command: one_step(e, args, state, command), reset(key, rows), commands)
         return out
 
     if devices > 1:  # designs split over the devices (rows and outputs' design axis), the rest copied

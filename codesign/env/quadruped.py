@@ -57,18 +57,20 @@ class EnvInfo:
     feet_pos: jax.Array  # (4, 3)
     step: jax.Array  # int32
     rng: jax.Array
-    disturbance: jax.Array  # (3,) kick velocity [m/s], observation noise, spring-offset noise [mm] (`disturbances`)
 
 
 DISTURBANCES = ("kick_velocity", "observation_noise", "spring_offset_noise_mm")
 
 
 def disturbances(config: EnvConfig) -> np.ndarray:
-    """The config's disturbance sizes, as the env reads them from each env's state (float32 (3,)).
+    """The config's disturbance sizes as the env reads them (float32 (3,): kick velocity [m/s],
+    observation noise, spring-offset noise [mm]).
 
-    Data, not constants of the compiled programs: an episode with the selection's pushes and noise and
-    one without (an evaluation whose task keeps them out) are one program (`codesign.rollout`); a size
-    of 0 gives exactly the undisturbed result (x + 0 · noise = x)."""
+    Data, not constants of the compiled programs: the trainer passes them in with the bank arrays, and
+    `codesign.rollout` with each call's rows (`with_disturbances`), so an episode with the selection's
+    pushes and noise and one without (an evaluation whose task keeps them out) are one program; a size
+    of 0 gives exactly the undisturbed result (x + 0 · noise = x). Not part of an env's state: a
+    training checkpoint holds the same arrays as before they were data."""
     return np.array([getattr(config, name) for name in DISTURBANCES], dtype=np.float32)
 
 
@@ -174,6 +176,12 @@ class QuadrupedEnv:
             setattr(env, name, arrays[name])
         return env
 
+    def with_disturbances(self, sizes: jax.Array) -> "QuadrupedEnv":
+        """This env with other disturbance sizes (`disturbances(config)`, or a tracer of them)."""
+        env = copy.copy(self)
+        env._disturbance = sizes
+        return env
+
     def reset(self, rng: jax.Array) -> State:
         k_index, k_rest = jax.random.split(rng)
         index = jax.random.randint(k_index, (), 0, self.bank.size)
@@ -185,14 +193,14 @@ class QuadrupedEnv:
 
     def row(self, index) -> dict:
         """One design's bank entry (or a batch of them, for an array of indices)."""
-        index = jnp.asarray(index)
-        return {"bank_index": index, "fields": jax.tree_util.tree_map(lambda x: x[index], self._fields),
+        return {"bank_index": jnp.asarray(index), "fields": jax.tree_util.tree_map(lambda x: x[index], self._fields),
                 "design": self._designs[index], "home": self._home[index], "standing": self._standing[index],
-                "height": self._height[index], "disturbance": jnp.broadcast_to(self._disturbance, index.shape + (3,))}
+                "height": self._height[index]}
 
     def rows_of(self, bank: DesignBank, config: EnvConfig | None = None) -> dict:
-        """Bank entries of another bank (same model) as arrays: evaluate new designs without a recompile,
-        with the disturbance sizes of `config` (default: the env's own)."""
+        """Bank entries of another bank (same model) as arrays: evaluate new designs without a recompile.
+        Each row also carries the disturbance sizes of `config` (default: the env's own), which
+        `codesign.rollout` hands to `with_disturbances`."""
         fields = backend_lib.device_fields(self._mx, {k: v for k, v in bank.fields.items() if k in self._fields},
                                            self.backend)
         sizes = disturbances(config or self.config)
@@ -204,7 +212,7 @@ class QuadrupedEnv:
     def reset_from(self, rng: jax.Array, row: dict) -> State:
         """Reset with an explicit bank entry (`row`)."""
         k_dr, k_cmd, k_spring, k_obs, k_next = jax.random.split(rng, 5)
-        design, sizes = row["design"], row["disturbance"]
+        design, sizes = row["design"], self._disturbance
         model = self._randomise(row["fields"], design, k_dr)
         model["tendon_lengthspring"] = self._spring_lengths(design, k_spring, sizes[2])
         mx = self._mx.tree_replace(model)
@@ -219,7 +227,7 @@ class QuadrupedEnv:
             bank_index=row["bank_index"], design=design, model=model, standing=standing, height=row["height"],
             command=command, last_action=zero_action, history=obs_lib.fill_history(jnp, step_obs),
             air_time=jnp.zeros(4), swing_peak=jnp.zeros(4), last_contact=jnp.ones(4, dtype=bool),
-            feet_pos=feet, step=jnp.zeros((), jnp.int32), rng=k_next, disturbance=sizes,
+            feet_pos=feet, step=jnp.zeros((), jnp.int32), rng=k_next,
         )
         metrics = {k: jnp.zeros(()) for k in self._metric_keys()}
         return State(obs=obs_lib.flat(info.history), reward=jnp.zeros(()), done=jnp.zeros(()),
@@ -232,10 +240,10 @@ class QuadrupedEnv:
         model = dict(info.model)
         resample_spring = (step % self.config.spring_noise_interval_steps) == 0
         model["tendon_lengthspring"] = jnp.where(resample_spring,
-                                                 self._spring_lengths(info.design, k_spring, info.disturbance[2]),
+                                                 self._spring_lengths(info.design, k_spring, self._disturbance[2]),
                                                  model["tendon_lengthspring"])
         mx = self._mx.tree_replace(model)
-        data = self._apply_push(data, step, k_push, info.disturbance[0])
+        data = self._apply_push(data, step, k_push, self._disturbance[0])
         data = data.replace(ctrl=self.motor_controls(data, info, action, model))
         step_fn = self._physics_step
         dadr = self._dadr
@@ -261,7 +269,7 @@ class QuadrupedEnv:
 
         command = jnp.where((step % self.config.command_resample_steps) == 0, self.sample_command(k_cmd),
                             info.command)
-        step_obs = self._observe(data, info.design, command, info.standing, action, k_obs, info.disturbance[1])
+        step_obs = self._observe(data, info.design, command, info.standing, action, k_obs, self._disturbance[1])
         contact_filt = q.contact | info.last_contact
         feet = data.site_xpos[self._feet]
         clearance = feet[:, 2] - self._feet_radius(model)
